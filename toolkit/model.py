@@ -67,8 +67,8 @@ def _check_names(kind: str, names: Sequence[str]) -> tuple[str, ...]:
     for i, n in enumerate(names):
         if not isinstance(n, str) or not n:
             raise ModelError(f"{kind} {i}: names must be non-empty strings, got {n!r}")
-        if any(c.isspace() for c in n) or ":" in n or "#" in n:
-            raise ModelError(f"{kind} {i}: name {n!r} contains whitespace, ':' or '#'")
+        if any(c.isspace() for c in n) or ":" in n or "#" in n or n == "*":
+            raise ModelError(f"{kind} {i}: name {n!r} contains whitespace, ':' or '#', or is '*'")
         if n in seen:
             raise ModelError(f"duplicate {kind} name {n!r} ({kind}s {seen[n]} and {i})")
         seen[n] = i
@@ -188,7 +188,7 @@ class POMDP:
             if bad.size:
                 i = bad[0]
                 raise ModelError(
-                    f"T[{a}, {st[rows[i]]}, {st[cols[i]]}] = {vals[i]!r}: "
+                    f"T[{a}, {st[rows[i]]}, {st[cols[i]]}] = {float(vals[i])!r}: "
                     "probabilities must be finite and non-negative"
                 )
             sums = np.asarray(m.sum(axis=1)).ravel()
@@ -203,7 +203,7 @@ class POMDP:
         if bad_idx.size:
             a, s, o = bad_idx[0]
             raise ModelError(
-                f"Z[{ac[a]}, {st[s]}, {ob[o]}] = {Z[a, s, o]!r}: "
+                f"Z[{ac[a]}, {st[s]}, {ob[o]}] = {float(Z[a, s, o])!r}: "
                 "probabilities must be finite and non-negative"
             )
         for ai in range(n_a):
@@ -220,7 +220,7 @@ class POMDP:
         bad_idx = np.argwhere(~np.isfinite(R))
         if bad_idx.size:
             a, s = bad_idx[0]
-            raise ModelError(f"R[{ac[a]}, {st[s]}] = {R[a, s]!r}: rewards must be finite")
+            raise ModelError(f"R[{ac[a]}, {st[s]}] = {float(R[a, s])!r}: rewards must be finite")
         object.__setattr__(self, "R", R)
 
         d = float(self.discount)
@@ -233,7 +233,8 @@ class POMDP:
             raise ModelError(f"p0 has shape {p0.shape}, expected ({n_s},)")
         bad = np.flatnonzero(~np.isfinite(p0) | (p0 < 0))
         if bad.size:
-            raise ModelError(f"p0[{st[bad[0]]}] = {p0[bad[0]]!r}: must be finite, non-negative")
+            i = int(bad[0])
+            raise ModelError(f"p0[{st[i]}] = {float(p0[i])!r}: must be finite and non-negative")
         _check_rows(np.array([p0.sum()]), lambda i: "p0", "initial belief")
         object.__setattr__(self, "p0", p0)
 
@@ -367,6 +368,8 @@ def _lookup(
         raise ModelError(f"{kind} index {key} out of range 0..{len(names) - 1}")
     ids = ids if ids is not None else {n: i for i, n in enumerate(names)}
     try:
+        if not isinstance(key, str):
+            raise TypeError
         return ids[key]
     except (KeyError, TypeError):
         shown = ", ".join(names[:10]) + (", ..." if len(names) > 10 else "")
@@ -379,7 +382,7 @@ def _check_rows(sums: np.ndarray, where: Any, what: str) -> None:
         i = int(bad[0])
         more = f" (and {bad.size - 1} more rows)" if bad.size > 1 else ""
         raise ModelError(
-            f"{where(i)}: {what} sum to {sums[i]!r}, not 1 within {ROW_SUM_TOL:g}{more}; "
+            f"{where(i)}: {what} sum to {float(sums[i])!r}, not 1 within {ROW_SUM_TOL:g}{more}; "
             "pass renormalize=True (--renormalize) to divide rows by their sums"
         )
 

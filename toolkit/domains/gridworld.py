@@ -1,0 +1,223 @@
+"""A noisy grid world with hazard and goal regions, for iLTL (belief-LTL) constraints.
+
+Source: the textbook robot-navigation grid (Russell & Norvig's 4x3 world; Cassandra, Kaelbling
+& Littman, 1994, "Acting optimally in partially observable stochastic domains", for grid
+navigation with noisy position sensing), in the setting of the iLTL paper: the specification asks to
+keep the believed probability of the ``hazard`` region low and to drive the believed
+probability of the ``goal`` region high; both are named regions of the model.
+
+Layout: cells ``(x, y)`` with ``x = 0 .. width-1`` growing to the east and ``y = 0 ..
+height-1`` growing to the north. State ``c<x>_<y>`` (index ``y * width + x``, row by row from
+the bottom-left); observation ``o<x>_<y>`` (a position reading). The default 4 x 4 world::
+
+    y=3   L  .  .  G        S start (0, 0), p0 concentrated there
+    y=2   .  H  .  .        H hazard (1, 2)
+    y=1   .  .  .  .        G goal (3, 3)
+    y=0   S  .  .  L        L landmarks (0, 3) and (3, 0): exact position readings
+         x=0 1  2  3
+
+Dynamics: actions ``north south east west stay``. With probability ``1 - slip`` the robot
+goes where the action says (bumping into the boundary leaves it in place); with probability
+``slip`` it slips to a neighbouring cell (4-neighbourhood) of its current cell chosen
+uniformly. Cells listed in ``absorbing`` keep the robot forever.
+
+Sensing: on arrival in a cell the robot reads its own cell with probability
+``sensor_accuracy`` and otherwise a uniformly chosen neighbouring cell; at a landmark the
+reading is exact. ``landmarks="all"`` (or :func:`exact_landmark_gridworld`) makes every
+reading exact, so that every belief after the first observation is a point mass and the set
+of reachable beliefs is finite (``p0`` plus the ``width * height`` point masses).
+
+Rewards (action-independent, the paper's ``r(s)``): every step costs ``step_cost``, plus
+``goal_reward`` in a goal cell and ``hazard_penalty`` in a hazard cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any, Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from toolkit.domains._common import (
+    Cell,
+    check_cells,
+    check_discount,
+    check_int,
+    check_probability,
+    check_real,
+)
+from toolkit.errors import ModelError
+from toolkit.model import POMDP
+
+ACTIONS = ("north", "south", "east", "west", "stay")
+#: (dx, dy) of each action.
+MOVES = ((0, 1), (0, -1), (1, 0), (-1, 0), (0, 0))
+
+#: Largest grid (cells); Z is stored densely as 5 x cells x cells.
+MAX_CELLS = 1600
+
+CellsArg = Cell | Iterable[Cell] | None
+
+
+def gridworld(
+    width: int = 4,
+    height: int = 4,
+    hazard: CellsArg = ((1, 2),),
+    goal: CellsArg = ((3, 3),),
+    landmarks: CellsArg | Literal["all"] = ((0, 3), (3, 0)),
+    start: CellsArg = ((0, 0),),
+    slip: float = 0.1,
+    sensor_accuracy: float = 0.8,
+    discount: float = 0.95,
+    *,
+    step_cost: float = -1.0,
+    goal_reward: float = 10.0,
+    hazard_penalty: float = -10.0,
+    absorbing: CellsArg = (),
+    name: str = "gridworld",
+) -> POMDP:
+    """A ``width x height`` grid-world POMDP (layout and rules in the module docstring).
+
+    ``hazard``, ``goal``, ``landmarks``, ``start`` and ``absorbing`` are one ``(x, y)`` cell or
+    a list of cells; ``landmarks="all"`` makes every cell a landmark. ``p0`` is uniform over
+    the ``start`` cells. The regions ``"hazard"``, ``"goal"`` and ``"start"`` are named in
+    ``model.regions``.
+
+    Raises :class:`toolkit.errors.ModelError` naming the parameter for: sizes below 1 or above
+    ``MAX_CELLS`` cells, cells outside the grid or listed twice, a cell both hazard and goal, no
+    start cell, ``slip`` or ``sensor_accuracy`` outside ``[0, 1]``, a discount outside
+    ``(0, 1]`` or non-finite rewards.
+    """
+    w = check_int("width", width, 1)
+    h = check_int("height", height, 1)
+    n = w * h
+    if n > MAX_CELLS:
+        raise ModelError(f"width x height = {w} x {h} = {n} cells: at most {MAX_CELLS} allowed")
+    hz = check_cells("hazard", hazard, w, h)
+    gl = check_cells("goal", goal, w, h)
+    both = sorted(set(hz) & set(gl))
+    if both:
+        raise ModelError(f"cell {both[0]} is both a hazard and a goal cell")
+    if isinstance(landmarks, str):
+        if landmarks != "all":
+            raise ModelError(f"landmarks must be cells or 'all', got {landmarks!r}")
+        lm: tuple[Cell, ...] = tuple((x, y) for y in range(h) for x in range(w))
+    else:
+        lm = check_cells("landmarks", landmarks, w, h)
+    st = check_cells("start", start, w, h)
+    if not st:
+        raise ModelError("start: at least one start cell is needed")
+    ab = check_cells("absorbing", absorbing, w, h)
+    p_slip = check_probability("slip", slip)
+    acc = check_probability("sensor_accuracy", sensor_accuracy)
+    gamma = check_discount(discount)
+    r_step = check_real("step_cost", step_cost)
+    r_goal = check_real("goal_reward", goal_reward)
+    r_hazard = check_real("hazard_penalty", hazard_penalty)
+
+    def flat(cells: Iterable[Cell]) -> np.ndarray:
+        return np.array([y * w + x for x, y in cells], dtype=np.int64)
+
+    idx = np.arange(n)
+    x, y = idx % w, idx // w
+
+    # 4-neighbourhood adjacency, normalised per row; rows without neighbours (1 x 1) stay put
+    nb_rows, nb_cols = [], []
+    for dx, dy in MOVES[:4]:
+        xp, yp = x + dx, y + dy
+        ok = (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
+        nb_rows.append(idx[ok])
+        nb_cols.append((yp * w + xp)[ok])
+    rows, cols = np.concatenate(nb_rows), np.concatenate(nb_cols)
+    deg = np.bincount(rows, minlength=n).astype(float)
+    lonely = idx[deg == 0]
+    spread = sp.csr_array(
+        (
+            np.concatenate([1.0 / deg[rows], np.ones(lonely.size)]),
+            (np.concatenate([rows, lonely]), np.concatenate([cols, lonely])),
+        ),
+        shape=(n, n),
+    )
+
+    moving = np.ones(n)
+    moving[flat(ab)] = 0.0
+    keep, trap = sp.diags_array(moving), sp.diags_array(1.0 - moving)
+    T = []
+    for dx, dy in MOVES:
+        xp, yp = x + dx, y + dy
+        ok = (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
+        target = np.where(ok, yp * w + xp, idx)
+        intended = sp.csr_array((np.ones(n), (idx, target)), shape=(n, n))
+        Ta = keep @ ((1.0 - p_slip) * intended + p_slip * spread) + trap
+        Ta = sp.csr_array(Ta)
+        Ta.eliminate_zeros()
+        T.append(Ta)
+
+    Z = acc * np.eye(n) + (1.0 - acc) * spread.toarray()
+    exact = flat(lm)
+    Z[exact, :] = 0.0
+    Z[exact, exact] = 1.0
+
+    R = np.full(n, r_step)
+    R[flat(hz)] += r_hazard
+    R[flat(gl)] += r_goal
+
+    p0 = np.zeros(n)
+    p0[flat(st)] = 1.0 / len(st)
+
+    states = [f"c{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
+    observations = [f"o{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
+    return POMDP.create(
+        states,
+        ACTIONS,
+        observations,
+        T,
+        Z,
+        R,
+        gamma,
+        p0,
+        regions={
+            "hazard": flat(hz).tolist(),
+            "goal": flat(gl).tolist(),
+            "start": flat(st).tolist(),
+        },
+        name=name,
+    )
+
+
+def exact_landmark_gridworld(
+    width: int = 4,
+    height: int = 4,
+    hazard: CellsArg = ((1, 2),),
+    goal: CellsArg = ((3, 3),),
+    start: CellsArg = ((0, 0),),
+    slip: float = 0.1,
+    discount: float = 0.95,
+    **kwargs: Any,
+) -> POMDP:
+    """:func:`gridworld` with every cell a landmark: position readings are always exact.
+
+    Every belief after the first observation is then a point mass, so the reachable belief
+    set is finite (at most ``p0`` and the ``width * height`` point masses) -- useful for tests
+    that enumerate beliefs. Further keyword arguments go to :func:`gridworld`.
+    """
+    if "landmarks" in kwargs or "sensor_accuracy" in kwargs:
+        raise ModelError(
+            "exact_landmark_gridworld fixes landmarks='all' and sensor_accuracy=1; "
+            "use gridworld for other sensors"
+        )
+    name = kwargs.pop("name", "exact-landmark-gridworld")
+    return gridworld(
+        width,
+        height,
+        hazard,
+        goal,
+        "all",
+        start,
+        slip,
+        1.0,
+        discount,
+        name=name,
+        **kwargs,
+    )
