@@ -16,12 +16,12 @@ demo: $(STAMP)
 	$(BIN)/iltl demo --seed 0
 
 test: $(STAMP)
-	$(BIN)/ruff check toolkit automata verification tests benchmarks
+	$(BIN)/ruff check toolkit automata verification tests benchmarks notebooks
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check toolkit automata verification tests benchmarks
+	$(BIN)/ruff check toolkit automata verification tests benchmarks notebooks
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

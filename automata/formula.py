@@ -201,14 +201,10 @@ class Formula:
         return "$" + to_latex(self) + "$"
 
 
-def _dc(cls: type[T]) -> type[T]:
-    return dataclasses.dataclass(frozen=True, eq=False, repr=False)(cls)
-
-
 # -- atoms --------------------------------------------------------------------------------------
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Const(Formula):
     """``true`` or ``false``."""
 
@@ -223,7 +219,7 @@ class Const(Formula):
         return (self.value,)
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Prop(Formula):
     """An abstract atomic proposition ``p`` (an identifier or a ``"quoted"`` name).
 
@@ -246,7 +242,7 @@ class Prop(Formula):
         return (self.name,)
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Rel(Formula):
     """A relation over beliefs, ``lhs op rhs``: one atomic proposition, evaluated as written.
 
@@ -298,7 +294,7 @@ class Rel(Formula):
 # -- Boolean connectives ------------------------------------------------------------------------
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Not(Formula):
     """``!phi``: the negated truth value (for a relation, not the relation with ``-f``)."""
 
@@ -337,14 +333,14 @@ class _NAry(Formula):
         self._finish()
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class And(_NAry):
     """``phi1 & phi2 & ...`` (n-ary; nested conjunctions are flattened)."""
 
     args: tuple[Formula, ...]
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Or(_NAry):
     """``phi1 | phi2 | ...`` (n-ary; nested disjunctions are flattened)."""
 
@@ -360,7 +356,7 @@ class _Binary(Formula):
         self._finish()
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Xor(_Binary):
     """``phi xor psi``."""
 
@@ -368,7 +364,7 @@ class Xor(_Binary):
     right: Formula
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Implies(_Binary):
     """``phi -> psi`` (that is ``!phi | psi``)."""
 
@@ -376,7 +372,7 @@ class Implies(_Binary):
     right: Formula
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Equiv(_Binary):
     """``phi <-> psi``."""
 
@@ -414,7 +410,7 @@ class _Bounded(Formula):
         self._finish()
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Next(Formula):
     """``X phi``: ``phi`` holds at the next step (``sigma^1 |= phi``)."""
 
@@ -425,7 +421,7 @@ class Next(Formula):
         self._finish()
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Finally(_Bounded):
     """``F[lo:hi] phi``: ``phi`` holds at some ``t`` with ``lo <= t <= hi`` (``true U phi``)."""
 
@@ -435,7 +431,7 @@ class Finally(_Bounded):
     _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Globally(_Bounded):
     """``G[lo:hi] phi``: ``phi`` holds at every ``t`` with ``lo <= t <= hi`` (``!F!phi``)."""
 
@@ -445,7 +441,7 @@ class Globally(_Bounded):
     _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Until(_Bounded):
     """``phi U[lo:hi] psi``: some ``t`` in ``[lo, hi]`` has ``psi``, and ``phi`` holds at every
     ``t' < t`` (strictly before ``t``; corrections, section 1)."""
@@ -457,7 +453,7 @@ class Until(_Bounded):
     _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Release(_Bounded):
     """``phi R[lo:hi] psi`` = ``!(!phi U[lo:hi] !psi)``: every ``t`` in ``[lo, hi]`` has
     ``psi`` unless ``phi`` held at some ``t' < t``."""
@@ -469,7 +465,7 @@ class Release(_Bounded):
     _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class WeakUntil(_Binary):
     """``phi W psi`` = ``(phi U psi) | G phi``."""
 
@@ -477,7 +473,7 @@ class WeakUntil(_Binary):
     right: Formula
 
 
-@_dc
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class StrongRelease(_Binary):
     """``phi M psi`` = ``psi U (phi & psi)``."""
 

@@ -41,6 +41,10 @@ class ParseError(IltlError, ValueError):
         return ":".join(where) + ": " + self.message if where else self.message
 
 
+class OutputError(IltlError, OSError):
+    """An output file cannot be written (missing folder, no permission, disk full)."""
+
+
 class ZeroProbabilityObservation(IltlError, ValueError):
     """An observation that has probability zero under the current belief and action."""
 

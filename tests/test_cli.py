@@ -1,0 +1,112 @@
+"""The iltl command: start-up time, exit codes, one-line errors, atomic outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import MODELS
+from toolkit.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "toolkit.cli", *args], capture_output=True, text=True, cwd=REPO,
+        timeout=120,
+    )
+
+
+def test_help_is_fast_and_imports_nothing_heavy():
+    code = (
+        "import sys, time; t = time.perf_counter(); from toolkit.cli import build_parser; "
+        "build_parser().format_help(); "
+        "print(time.perf_counter() - t, any(m in sys.modules for m in "
+        "('numpy', 'scipy', 'sympy', 'cvxpy', 'networkx')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    seconds, heavy = out.stdout.split()
+    assert heavy == "False"
+    assert float(seconds) < 0.5
+    t = time.perf_counter()
+    res = _run("--help")
+    assert res.returncode == 0 and "demo" in res.stdout
+    assert time.perf_counter() - t < 5  # a whole interpreter start; the import itself is above
+
+
+def test_demo_runs(capsys):
+    assert main(["demo", "--seed", "1", "--steps", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "identical" in out and "agree" in out
+
+
+def test_info_and_simulate_json(tmp_path, capsys):
+    assert main(["domain", "tiger", "-o", str(tmp_path / "t.pomdp")]) == 0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "t.pomdp"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["states"] == 2 and info["actions"] == 3 and info["storage"] == "dense"
+    args = ["simulate", str(tmp_path / "t.pomdp"), "--steps", "5", "--runs", "3", "--json"]
+    assert main([*args, "--seed", "4"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main([*args, "--seed", "4"]) == 0
+    assert json.loads(capsys.readouterr().out) == first
+    assert main(["simulate", "tiger", "--action", "listen", "--steps", "3"]) == 0
+    assert "listen" in capsys.readouterr().out
+
+
+def test_builtin_domain_specs(capsys):
+    assert main(["info", "rocksample:4,4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["states"] == 257
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["info", "no-such-model"], "no such file, and not a built-in domain"),
+        (["info", "rocksample:a,b"], "must be integers"),
+        (["simulate", "tiger", "--action", "jump"], "unknown action 'jump'"),
+        (["simulate", "tiger", "--steps", "-1"], "--steps"),
+        (["frobnicate"], "invalid choice"),
+        (["info"], "required"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, needle):
+    res = _run(*args)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("iltl: error: ") and needle in lines[0]
+
+
+def test_malformed_file_error_names_file_line_column(tmp_path):
+    bad = tmp_path / "bad.pomdp"
+    bad.write_text("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0 : 0 : 5 1.0\n")
+    res = _run("info", str(bad))
+    assert res.returncode == 2
+    assert res.stderr.strip() == (
+        f"iltl: error: {bad}:5:12: expected a state name or index (one of 0, 1), found '5'"
+    )
+
+
+def test_not_a_distribution_names_the_row(tmp_path):
+    path = MODELS / "cassandra_paynt" / "aloha.10.pomdp"
+    if not path.exists():
+        pytest.skip("shared models are not available")
+    res = _run("info", str(path))
+    assert res.returncode == 2 and "T[0, 0, :]" in res.stderr and "--renormalize" in res.stderr
+    assert _run("info", str(path), "--renormalize").returncode == 0
+
+
+def test_domain_output_is_written_whole(tmp_path):
+    out = tmp_path / "tag.pomdp"
+    assert main(["domain", "tag", "-o", str(out)]) == 0
+    assert out.read_text().startswith("# tag written by iltl")
+    assert [p.name for p in tmp_path.iterdir()] == ["tag.pomdp"]
+    res = _run("domain", "tiger", "-o", str(tmp_path / "missing-dir" / "x.pomdp"))
+    assert res.returncode == 2 and "missing-dir" in res.stderr
