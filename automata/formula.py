@@ -280,7 +280,7 @@ class Rel(Formula):
     @property
     def function(self) -> sympy.Expr:
         """``lhs - rhs``: the relation holds iff this compares with 0 by ``op``."""
-        return self.lhs - self.rhs  # type: ignore[no-any-return]
+        return self.lhs - self.rhs
 
     def complement(self) -> Rel:
         """The relation with the complementary operator (``<`` <-> ``>=``, ``>`` <-> ``<=``).
@@ -323,7 +323,7 @@ class _NAry(Formula):
         return self.args
 
     def with_children(self, children: Sequence[Formula]) -> Formula:
-        return type(self)(tuple(children))
+        return type(self)(tuple(children))  # type: ignore[call-arg]
 
     def __post_init__(self) -> None:
         args = _flatten(type(self), tuple(self.args))
@@ -506,7 +506,7 @@ def as_formula(x: object) -> Formula:
         op = x.rel_op
         if op not in _MIRROR:
             raise FormulaError(f"relation {op} is not supported; use < <= > >=")
-        return Rel(x.lhs, op, x.rhs)  # type: ignore[arg-type]
+        return Rel(x.lhs, op, x.rhs)
     if isinstance(x, int | float | sympy.Expr):
         return Rel(to_expr(x), ">", sympy.Integer(0))
     raise FormulaError(f"cannot use {type(x).__name__} {x!r} as a formula")
@@ -519,7 +519,7 @@ def prop(name: str) -> Prop:
 
 def rel(lhs: object, op: RelOp, rhs: object = 0) -> Rel:
     """The relation ``lhs op rhs`` (default ``rhs = 0``)."""
-    return Rel(lhs, op, rhs)  # type: ignore[arg-type]
+    return Rel(lhs, op, rhs)
 
 
 def _bounds(name: str, bound: Bound) -> tuple[int, int | None]:

@@ -147,7 +147,7 @@ def pack_labels(bits: np.ndarray) -> np.ndarray:
     if k > 64:
         raise FormulaError(f"cannot pack {k} propositions into 64-bit codes")
     weights = np.left_shift(np.uint64(1), np.arange(k, dtype=np.uint64))
-    return (bits.astype(np.uint64) * weights).sum(axis=-1, dtype=np.uint64)  # type: ignore[no-any-return]
+    return (bits.astype(np.uint64) * weights).sum(axis=-1, dtype=np.uint64)
 
 
 def labeler(

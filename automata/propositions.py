@@ -82,7 +82,7 @@ class BeliefSymbol(sympy.Symbol):
 
     def __new__(cls, name: str, **assumptions: Any) -> BeliefSymbol:
         assumptions.setdefault("nonnegative", True)
-        obj: BeliefSymbol = super().__new__(cls, name, **assumptions)  # type: ignore[arg-type]
+        obj: BeliefSymbol = super().__new__(cls, name, **assumptions)
         return obj
 
     @property
@@ -219,16 +219,33 @@ def to_expr(x: Any) -> sympy.Expr:
     else:
         raise FormulaError(f"cannot use {type(x).__name__} {x!r} as a belief expression")
     check_expression(e)
-    return e  # type: ignore[no-any-return]
+    return _rebuild(e)
 
 
-_ALLOWED_FUNCS: tuple[type, ...] = (
-    sympy.exp,
-    sympy.log,
-    sympy.Min,
-    sympy.Max,
-    sympy.Abs,
-)
+def _rebuild_once(x: Any, memo: dict[Any, Any]) -> Any:
+    if not x.args or isinstance(x, BeliefSymbol | sympy.Rational):
+        return x
+    if x not in memo:
+        memo[x] = x.func(*(_rebuild_once(a, memo) for a in x.args))
+    return memo[x]
+
+
+def _rebuild(e: Any) -> Any:
+    """Rebuild ``e`` bottom-up with sympy's automatic evaluation, until nothing changes.
+
+    sympy keeps some unevaluated shapes (``Min(0, -(x - y))`` from ``-Max(...)``) that no text
+    parses to; after this canonicalisation, printing and parsing give the same expression.
+    """
+    for _ in range(4):
+        new = _rebuild_once(e, {})
+        if new == e:
+            return e
+        check_expression(new)
+        e = new
+    return e
+
+
+_ALLOWED_FUNCS = sympy.exp | sympy.log | sympy.Min | sympy.Max | sympy.Abs
 
 
 def _number_bits(r: sympy.Rational) -> int:
@@ -243,7 +260,7 @@ def check_expression(e: Any) -> None:
     :class:`FormulaError`: other symbols, other functions, and undefined or complex values
     (``1/0``, ``log(0)``, ``sqrt(-1)``).
     """
-    stack = [e]
+    stack: list[Any] = [e]
     while stack:
         node = stack.pop()
         if isinstance(node, BeliefSymbol):
@@ -265,9 +282,7 @@ def check_expression(e: Any) -> None:
             continue
         if isinstance(node, sympy.Number | sympy.NumberSymbol):
             raise FormulaError(f"unsupported number {node}")
-        if isinstance(node, sympy.Add | sympy.Mul | sympy.Pow) or isinstance(
-            node, _ALLOWED_FUNCS
-        ):
+        if isinstance(node, sympy.Add | sympy.Mul | sympy.Pow | _ALLOWED_FUNCS):
             stack.extend(node.args)
             continue
         name = getattr(getattr(node, "func", None), "__name__", type(node).__name__)

@@ -158,9 +158,9 @@ def _node(
     if isinstance(f, Not):
         return ~kids[0]
     if isinstance(f, And):
-        return np.logical_and.reduce(kids)  # type: ignore[no-any-return]
+        return np.logical_and.reduce(kids)
     if isinstance(f, Or):
-        return np.logical_or.reduce(kids)  # type: ignore[no-any-return]
+        return np.logical_or.reduce(kids)
     if isinstance(f, Xor):
         return kids[0] ^ kids[1]
     if isinstance(f, Implies):

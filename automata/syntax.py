@@ -373,7 +373,7 @@ class _Builder:
         lo, hi = 0, None
         if bound is not None:
             if name in ("W", "M"):
-                raise _Problem(f"{name} takes no bound (only U, R, F and G do)", bound[2])
+                raise _Problem(f"{name} takes no bound (only U, R, F and G do)", bound[3])
             lo, hi = self._interval(name, bound)
         a, b = self.as_formula(left), self.as_formula(right)
         f: Formula
@@ -582,7 +582,7 @@ def _parser() -> Lark:
         GRAMMAR,
         parser="lalr",
         lexer="contextual",
-        transformer=_BUILDER,  # type: ignore[arg-type]
+        transformer=_BUILDER,
         maybe_placeholders=True,
         propagate_positions=False,
         cache=False,
@@ -646,7 +646,7 @@ def _describe_expected(expected: set[str]) -> str:
 
 def _lark_error(err: UnexpectedInput, text: str) -> FormulaSyntaxError:
     if isinstance(err, UnexpectedCharacters):
-        pos = err.pos_in_stream
+        pos = err.pos_in_stream or 0
         ch = text[pos] if pos < len(text) else ""
         return FormulaSyntaxError(f"unexpected character {ch!r}", text, pos)
     if isinstance(err, UnexpectedToken):
@@ -684,7 +684,7 @@ def _run(
         _BUILDER.max_expr_depth = min(max_expr_depth, max_depth)
         _BUILDER.want_expr = want_expr
         try:
-            value: _V = parser.parse(text)
+            value: _V = parser.parse(text)  # type: ignore[assignment]
         except _Problem as p:
             raise FormulaSyntaxError(p.message, text, p.pos) from None
         except UnexpectedInput as err:
@@ -721,7 +721,7 @@ def parse_expression(text: str, *, max_length: int = MAX_LENGTH) -> sympy.Expr:
     if v.e is None:
         raise FormulaSyntaxError("expected an arithmetic expression, found a formula", text,
                                  v.pos)
-    return v.e  # type: ignore[no-any-return]
+    return v.e
 
 
 # -- text printing ----------------------------------------------------------------------------
@@ -786,6 +786,22 @@ def _wrap(s: tuple[str, int], level: int) -> str:
     return s[0] if s[1] >= level else "(" + s[0] + ")"
 
 
+def _minus(product_text: str) -> str:
+    """``-`` before a product; ``-(a + b)*c`` would parse as ``(-a - b)*c``, so write
+    ``-1*(a + b)*c`` when the product starts with a parenthesis."""
+    return ("-1*" if product_text.startswith("(") else "-") + product_text
+
+
+def _neg(e: Any) -> Any:
+    """``-e`` without sympy rewriting it (``-Max(a, b)`` would become ``Min(-a, -b)``)."""
+    if isinstance(e, sympy.Mul):
+        coeff, rest = e.as_coeff_Mul()
+        if coeff == -1:
+            return rest
+        return sympy.Mul(-coeff, rest)
+    return -e
+
+
 def _ex(e: Any) -> tuple[str, int]:
     if isinstance(e, BeliefOf):
         return "b[" + _name_text(e.state) + "]", _E_ATOM
@@ -801,22 +817,24 @@ def _ex(e: Any) -> tuple[str, int]:
         parts: list[str] = []
         for i, t in enumerate(e.as_ordered_terms()):
             if t.could_extract_minus_sign():
-                s = _ex(-t)
+                s = _ex(_neg(t))
                 body = _wrap(s, _E_MUL)
-                parts.append(("-" if i == 0 else " - ") + body)
+                parts.append(_minus(body) if i == 0 else " - " + body)
             else:
                 s = _ex(t)
-                parts.append((" + " if i else "") + _wrap(s, _E_MUL if i else _E_NEG))
+                parts.append((" + " if i else "") + _wrap(s, _E_MUL))
         return "".join(parts), _E_ADD
     if isinstance(e, sympy.Mul):
         coeff, _ = e.as_coeff_Mul()
         if coeff.is_negative:
-            s = _ex(-e)
+            s = _ex(_neg(e))
             if s[1] >= _E_NEG:
                 return "-" + s[0], _E_NEG
             if s[1] == _E_MUL:
-                return "-" + s[0], _E_MUL
-            return "-(" + s[0] + ")", _E_NEG
+                return _minus(s[0]), _E_MUL
+            return "-1*(" + s[0] + ")", _E_MUL
+        # Each divisor is printed on its own (x/3/(b + 2)), so that the text parses back to
+        # the same flat product: sympy would distribute 3*(b + 2) inside one divisor.
         numer: list[str] = []
         denom: list[tuple[str, int]] = []
         for f in e.as_ordered_factors():
@@ -831,14 +849,11 @@ def _ex(e: Any) -> tuple[str, int]:
                 denom.append(_ex(sympy.Pow(f.base, -f.exp)))
             else:
                 numer.append(_wrap(_ex(f), _E_NEG))
-        text = "*".join(numer) if numer else "1"
-        if denom:
-            if len(denom) == 1 and denom[0][1] >= _E_POW:
-                text += "/" + denom[0][0]
-            else:
-                text += "/(" + "*".join(_wrap(d, _E_NEG) for d in denom) + ")"
-        elif len(numer) == 1:
+        if not denom and len(numer) == 1:
             return _ex_single(e)
+        text = "*".join(numer) if numer else "1"
+        for d in denom:
+            text += "/" + _wrap(d, _E_POW)
         return text, _E_MUL
     if isinstance(e, sympy.Pow):
         base, expo = e.args
@@ -989,14 +1004,14 @@ def _tex(e: Any) -> tuple[str, int]:
         parts: list[str] = []
         for i, t in enumerate(e.as_ordered_terms()):
             if t.could_extract_minus_sign():
-                parts.append(("-" if i == 0 else " - ") + _tex_wrap(_tex(-t), _E_MUL))
+                parts.append(("-" if i == 0 else " - ") + _tex_wrap(_tex(_neg(t)), _E_MUL))
             else:
                 parts.append((" + " if i else "") + _tex_wrap(_tex(t), _E_MUL))
         return "".join(parts), _E_ADD
     if isinstance(e, sympy.Mul):
         coeff, _ = e.as_coeff_Mul()
         if coeff.is_negative:
-            return "-" + _tex_wrap(_tex(-e), _E_MUL), _E_NEG
+            return "-" + _tex_wrap(_tex(_neg(e)), _E_MUL), _E_NEG
         numer: list[str] = []
         denom: list[str] = []
         for f in e.as_ordered_factors():

@@ -221,7 +221,7 @@ def _simplify_nary(f: And | Or, kids: tuple[Formula, ...]) -> Formula:
     unit, zero = (TRUE, FALSE) if is_and else (FALSE, TRUE)
     out: dict[Formula, None] = {}
     for k in kids:
-        parts = k.args if type(k) is type(f) else (k,)  # type: ignore[attr-defined]
+        parts = k.args if type(k) is type(f) else (k,)
         for p in parts:
             if p == zero:
                 return zero
@@ -294,11 +294,11 @@ def _simplify_node(f: Formula, kids: tuple[Formula, ...]) -> Formula:
             return a  # F[l:h] true = true, G[l:h] false = false, and dually
         if f.lo == 0 and f.hi == 0:
             return a
-        if not f.is_bounded and type(a) is type(f) and not a.is_bounded:  # type: ignore[attr-defined]
+        if not f.is_bounded and type(a) is type(f) and not a.is_bounded:
             return a  # F F a = F a, G G a = G a
         if not f.is_bounded and isinstance(a, Globally | Finally) and not a.is_bounded:
             inner = a.arg
-            if type(inner) is type(f) and not inner.is_bounded:  # type: ignore[attr-defined]
+            if type(inner) is type(f) and not inner.is_bounded:
                 return a  # F G F a = G F a, G F G a = F G a
         return type(f)(a, f.lo, f.hi)
     if isinstance(f, Until | Release):

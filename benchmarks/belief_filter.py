@@ -38,14 +38,13 @@ def main() -> None:
     for m in models:
         n = args.batch if m.n_states < 5000 else max(1, args.batch // 10)
         B = rng.dirichlet(np.ones(m.n_states), size=n)
-        a = 0
-        pred = belief.observation_probabilities(m, B, a)
+        pred = belief.observation_probabilities(m, B, 0)
         obs = pred.argmax(axis=1)
-        t_upd = _best(lambda B=B, m=m, obs=obs: belief.update(m, B, a, obs))
-        t_all = _best(lambda B=B, m=m: belief.successors(m, B, a))
+        t_upd = _best(lambda B=B, m=m, obs=obs: belief.update(m, B, 0, obs))
+        t_all = _best(lambda B=B, m=m: belief.successors(m, B, 0))
         sim = Simulator(m)
         s = sim.initial_states(100_000, rng)
-        t_sim = _best(lambda s=s, sim=sim: sim.step(s, a, rng))
+        t_sim = _best(lambda s=s, sim=sim: sim.step(s, 0, rng))
         print(f"{m.name:<12} {m.n_states:>6} {'sparse' if m.is_sparse else 'dense':<6} {n:>6} "
               f"{n / t_upd:>12,.0f} {n / t_all:>13,.0f} {s.size / t_sim:>12,.0f}")
 

@@ -48,8 +48,9 @@ def main() -> None:
         total += best
         size = f.stat().st_size / 1e6
         name = f"{f.parent.name}/{f.name}"
+        blank = f"{'':>6} {'':>3} {'':>3} {'':<6}"
         dims = (f"{m.n_states:>6} {m.n_actions:>3} {m.n_observations:>3} "
-                f"{'sparse' if m.is_sparse else 'dense':<6}") if m else f"{'':>6} {'':>3} {'':>3} {'':<6}"
+                f"{'sparse' if m.is_sparse else 'dense':<6}") if m else blank
         print(f"{name:<46} {size:>6.2f} {dims} {best:>8.3f}  {status}")
     print(f"{len(files)} files, {total:.2f} s in all")
 

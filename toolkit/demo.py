@@ -48,8 +48,9 @@ def run_demo(seed: int = 0, steps: int = 8, output: Path | None = None, runs: in
         again = read_pomdp(path)
         same = again.allclose(model, atol=0.0)
         lines = path.read_text().count("\n")
-        print(f"2. file   wrote {path if output else 'gridworld.pomdp'} ({lines} lines) and read it "
-              f"back: {'identical' if same else 'DIFFERENT'}")
+        shown = path if output else "gridworld.pomdp"
+        print(f"2. file   wrote {shown} ({lines} lines) and read it back: "
+              f"{'identical' if same else 'DIFFERENT'}")
 
     sim = Simulator(model)
     s = int(sim.initial_states(1, rng)[0])

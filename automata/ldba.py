@@ -1,0 +1,353 @@
+"""Limit-deterministic Büchi automata (the paper's Definition of an LDBA).
+
+An :class:`LDBA` has states ``0 .. n-1``, an initial state, letter edges whose guards are Boolean
+functions (BDDs, through :mod:`dd`) over the atomic propositions ``aps``, epsilon-edges, and
+state-based Büchi acceptance. Its states split into an initial component ``Q_I`` and an
+accepting component ``Q_A`` such that (the conditions :func:`check_ldba` verifies):
+
+1. letter edges are deterministic: the guards leaving a state are pairwise disjoint;
+2. epsilon-edges only go from ``Q_I`` to ``Q_A``;
+3. ``Q_A`` is closed: letter edges from ``Q_A`` stay in ``Q_A``;
+4. the accepting states ``B`` lie in ``Q_A``.
+
+Unlike the paper's definition, the letter transition function may be partial: a missing
+successor is an implicit rejecting sink (states that cannot reach an accepting cycle are
+removed by the translator). A deterministic Büchi automaton is the special case ``Q_I = {}``.
+
+A letter is an integer whose bit ``i`` is the truth value of ``aps[i]``, the bit vectors that
+:mod:`automata.labels` computes from beliefs (the paper's eq. "labels"). The automaton reads the
+label of the belief it leaves (``docs/corrections.md``, section 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from automata.propositions import FormulaError
+
+__all__ = ["LDBA", "Edge", "LDBAError", "check_ldba", "guard_cubes", "new_manager"]
+
+
+class LDBAError(FormulaError):
+    """An automaton that is not a valid LDBA, or an operation it does not support."""
+
+
+def new_manager(n_aps: int) -> Any:
+    """A BDD manager with the letter variables ``a0 .. a{n-1}`` declared first (on top)."""
+    import dd.autoref as _bdd
+
+    bdd = _bdd.BDD()
+    bdd.configure(reordering=False)
+    if n_aps:
+        bdd.declare(*(f"a{i}" for i in range(n_aps)))
+    return bdd
+
+
+def guard_cubes(bdd: Any, guard: Any, n_aps: int) -> list[tuple[int, int]]:
+    """Disjoint cubes ``(mask, value)`` covering ``guard``: a letter ``x`` satisfies the guard
+    iff ``x & mask == value`` for one of them (the BDD's paths to true)."""
+    out: list[tuple[int, int]] = []
+    stack: list[tuple[Any, int, int]] = [(guard, 0, 0)]
+    while stack:
+        f, mask, value = stack.pop()
+        if f == bdd.false:
+            continue
+        if f == bdd.true:
+            out.append((mask, value))
+            continue
+        var = f.var
+        if not var.startswith("a"):
+            raise LDBAError(f"guard depends on {var!r}, not only on letter variables")
+        i = int(var[1:])
+        if i >= n_aps:
+            raise LDBAError(f"guard names proposition {i}, beyond the {n_aps} propositions")
+        stack.append((bdd.let({var: False}, f), mask | (1 << i), value))
+        stack.append((bdd.let({var: True}, f), mask | (1 << i), value | (1 << i)))
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Edge:
+    """A letter edge: ``guard`` (a BDD over the letter variables ``a{i}``) to ``target``."""
+
+    guard: Any
+    target: int
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LDBA:
+    """A limit-deterministic Büchi automaton with symbolic guards and state-based acceptance.
+
+    ``str(ldba)`` is its HOA text (as Spot's automata print); in a notebook it shows itself as
+    an SVG diagram. ``ldba.step(q, letter)`` and ``ldba.step_batch`` follow letter edges.
+    """
+
+    aps: tuple[Any, ...]
+    initial: int
+    edges: tuple[tuple[Edge, ...], ...]
+    epsilon: tuple[tuple[int, ...], ...]
+    accepting: frozenset[int]
+    initial_component: frozenset[int]
+    bdd: Any
+    state_names: tuple[str, ...] = ()
+    name: str = ""
+
+    # -- structure ------------------------------------------------------------------------------
+
+    @property
+    def n_states(self) -> int:
+        return len(self.edges)
+
+    @property
+    def n_aps(self) -> int:
+        return len(self.aps)
+
+    @property
+    def accepting_component(self) -> frozenset[int]:
+        return frozenset(range(self.n_states)) - self.initial_component
+
+    @property
+    def is_deterministic(self) -> bool:
+        """True when there are no epsilon-edges (a deterministic Büchi automaton)."""
+        return not any(self.epsilon)
+
+    @property
+    def epsilon_edges(self) -> list[tuple[int, int]]:
+        """All epsilon-edges ``(q, t)`` in a fixed order: ``epsilon_edges[k]`` is epsilon_{k+1}."""
+        return [(q, t) for q in range(self.n_states) for t in self.epsilon[q]]
+
+    def state_name(self, q: int) -> str:
+        return self.state_names[q] if self.state_names else str(q)
+
+    @cached_property
+    def _cubes(self) -> list[list[tuple[int, int, int]]]:
+        return [
+            [(m, v, e.target) for e in es for (m, v) in guard_cubes(self.bdd, e.guard, self.n_aps)]
+            for es in self.edges
+        ]
+
+    def step(self, q: int, letter: int) -> int | None:
+        """The successor of ``q`` on ``letter`` (None: the implicit rejecting sink)."""
+        for mask, value, target in self._cubes[q]:
+            if letter & mask == value:
+                return target
+        return None
+
+    def step_batch(self, states: np.ndarray, letters: np.ndarray) -> np.ndarray:
+        """Successors of many (state, letter) pairs at once; -1 marks the rejecting sink."""
+        states = np.asarray(states, dtype=np.int64)
+        letters = np.asarray(letters, dtype=np.int64)
+        out = np.full(states.shape, -1, dtype=np.int64)
+        for q in np.unique(states[states >= 0]):
+            sel = states == q
+            lq = letters[sel]
+            res = np.full(lq.shape, -1, dtype=np.int64)
+            for mask, value, target in self._cubes[int(q)]:
+                res[(lq & mask) == value] = target
+            out[sel] = res
+        return out
+
+    def guard_text(self, guard: Any, names: Sequence[str] | None = None) -> str:
+        """A guard as a short Boolean formula over AP names (default: their indices)."""
+        return _guard_text(self.bdd, guard, self.n_aps, names)
+
+    # -- semantics on lasso words ------------------------------------------------------------------
+
+    def accepts(self, prefix: Sequence[int], loop: Sequence[int]) -> bool:
+        """Whether the ultimately periodic word ``prefix loop^omega`` of letters is accepted.
+
+        Searches the product of the automaton with the word's positions, epsilon-edges
+        included, for a reachable cycle through an accepting state.
+        """
+        if not loop:
+            raise LDBAError("the loop of a lasso word must not be empty")
+        word = list(prefix) + list(loop)
+        n, start_loop = len(word), len(prefix)
+
+        def nxt(pos: int) -> int:
+            return pos + 1 if pos + 1 < n else start_loop
+
+        succ: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        todo = [(self.initial, 0)]
+        seen = {todo[0]}
+        while todo:
+            node = todo.pop()
+            q, pos = node
+            out = [(t, pos) for t in self.epsilon[q]]
+            t = self.step(q, word[pos])
+            if t is not None:
+                out.append((t, nxt(pos)))
+            succ[node] = out
+            for m in out:
+                if m not in seen:
+                    seen.add(m)
+                    todo.append(m)
+        return any(
+            any(q in self.accepting for q, _ in comp) for comp in _cyclic_sccs(succ)
+        )
+
+    # -- output --------------------------------------------------------------------------------
+
+    def to_hoa(self) -> str:
+        from automata.hoa import to_hoa
+
+        return to_hoa(self)
+
+    def to_dot(self, **kw: Any) -> str:
+        from automata.draw import to_dot
+
+        return to_dot(self, **kw)
+
+    def to_tikz(self) -> str:
+        from automata.draw import to_tikz
+
+        return to_tikz(self)
+
+    def render(self, path: str, **kw: Any) -> None:
+        from automata.draw import render
+
+        render(self, path, **kw)
+
+    def __str__(self) -> str:
+        return self.to_hoa()
+
+    def __repr__(self) -> str:
+        kind = "deterministic" if self.is_deterministic else "limit-deterministic"
+        return (
+            f"<LDBA: {self.n_states} states ({len(self.initial_component)} initial-component), "
+            f"{len(self.epsilon_edges)} epsilon-edges, {len(self.accepting)} accepting, "
+            f"{self.n_aps} APs, {kind}>"
+        )
+
+    def _repr_svg_(self) -> str | None:
+        from automata.draw import svg_or_none
+
+        return svg_or_none(self)
+
+    def _repr_mimebundle_(self, include: Any = None, exclude: Any = None) -> dict[str, str]:
+        bundle = {"text/plain": repr(self)}
+        svg = self._repr_svg_()
+        if svg is not None:
+            bundle["image/svg+xml"] = svg
+        return bundle
+
+
+def _guard_text(bdd: Any, guard: Any, n_aps: int, names: Sequence[str] | None) -> str:
+    if guard == bdd.true:
+        return "t"
+    if guard == bdd.false:
+        return "f"
+    cubes = guard_cubes(bdd, guard, n_aps)
+    # Prefer the shorter of the cover of the guard and the negated cover of its complement.
+    neg = guard_cubes(bdd, ~guard, n_aps)
+
+    def lit(i: int, pos: bool) -> str:
+        s = names[i] if names is not None else str(i)
+        return s if pos else "!" + s
+
+    def cube_text(mask: int, value: int, negate: bool = False) -> str:
+        parts = [lit(i, bool(value >> i & 1) != negate) for i in range(n_aps) if mask >> i & 1]
+        return (" | " if negate else "&").join(parts)
+
+    pos_text = " | ".join(cube_text(m, v) for m, v in cubes)
+    if len(neg) == 1 and len(cubes) > 1:
+        m, v = neg[0]
+        return cube_text(m, v, negate=True)
+    if len(cubes) > 1:
+        pos_text = " | ".join(
+            (f"({cube_text(m, v)})" if bin(m).count("1") > 1 else cube_text(m, v)) for m, v in cubes
+        )
+    return pos_text
+
+
+def _cyclic_sccs(succ: dict[Any, list[Any]]) -> Iterable[list[Any]]:
+    """Strongly connected components that contain a cycle (iterative Tarjan)."""
+    index: dict[Any, int] = {}
+    low: dict[Any, int] = {}
+    on: set[Any] = set()
+    stack: list[Any] = []
+    counter = 0
+    for root in succ:
+        if root in index:
+            continue
+        work = [(root, iter(succ[root]))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            advanced = False
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(succ[w])))
+                    advanced = True
+                    break
+                if w in on:
+                    low[v] = min(low[v], index[w])
+            if advanced:
+                continue
+            work.pop()
+            if work:
+                u = work[-1][0]
+                low[u] = min(low[u], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1 or v in succ[v]:
+                    yield comp
+
+
+def check_ldba(ldba: LDBA) -> None:
+    """Raise :class:`LDBAError` naming the first LDBA condition that ``ldba`` violates."""
+    n = ldba.n_states
+    bdd = ldba.bdd
+    if not (0 <= ldba.initial < n):
+        raise LDBAError(f"initial state {ldba.initial} is not a state (0..{n - 1})")
+    if len(ldba.epsilon) != n:
+        raise LDBAError("epsilon must list the epsilon-targets of every state")
+    qi = ldba.initial_component
+    if not qi <= set(range(n)) or not ldba.accepting <= set(range(n)):
+        raise LDBAError("initial_component and accepting must be sets of states")
+    for q, es in enumerate(ldba.edges):
+        seen = bdd.false
+        for e in es:
+            if not (0 <= e.target < n):
+                raise LDBAError(f"state {q}: edge to {e.target}, which is not a state")
+            support = bdd.support(e.guard)
+            if any(not (v.startswith("a") and int(v[1:]) < ldba.n_aps) for v in support):
+                raise LDBAError(f"state {q}: a guard depends on {sorted(support)}, not on APs")
+            if (seen & e.guard) != bdd.false:
+                raise LDBAError(f"condition 1 (deterministic letter edges) fails at state {q}: "
+                                "two guards overlap")
+            seen |= e.guard
+            if q not in qi and e.target in qi:
+                raise LDBAError(f"condition 3 (Q_A closed) fails: edge from accepting-component "
+                                f"state {q} to initial-component state {e.target}")
+        for t in ldba.epsilon[q]:
+            if not (0 <= t < n):
+                raise LDBAError(f"state {q}: epsilon-edge to {t}, which is not a state")
+            if q not in qi:
+                raise LDBAError(f"condition 2 (epsilon-edges leave Q_I only) fails: "
+                                f"epsilon-edge from accepting-component state {q}")
+            if t in qi:
+                raise LDBAError(f"condition 2 (epsilon-edges enter Q_A only) fails: "
+                                f"epsilon-edge {q} -> {t} stays in the initial component")
+    bad = ldba.accepting & qi
+    if bad:
+        raise LDBAError(f"condition 4 (B inside Q_A) fails: accepting state {min(bad)} is in "
+                        "the initial component")

@@ -1,0 +1,1082 @@
+"""Symbolic translation of iLTL formulas to LDBAs (the paper's lemma "ldba").
+
+The construction is the LDBA of Esparza, Křetínský and Sickert's Master Theorem ("A unified
+translation of LTL to omega-automata", JACM 2020), which refines the construction of Sickert,
+Esparza, Jaax and Křetínský (CAV 2016) behind Owl's ``ltl2ldba``:
+
+* **initial component** -- states are formulas up to propositional equivalence (BDDs over the
+  formula's temporal subformulas), advanced by the "after" function ``af``;
+* **epsilon-jumps** -- from a state ``psi`` a jump guesses the set ``X`` of mu-subformulas
+  (``F``, ``U``, ``M``) that hold infinitely often and the set ``Y`` of nu-subformulas (``G``,
+  ``R``, ``W``) that hold almost always;
+* **accepting component** -- checks the guess deterministically: the safety formula
+  ``psi[X]_nu & G(chi[X]_nu) for chi in Y`` must never become false, and each co-safety
+  formula ``chi[Y]_mu`` (``chi`` in ``X``) must hold infinitely often, tracked round-robin; a
+  state is accepting when its current tracker has just been satisfied (state-based Büchi).
+
+Letters are never enumerated: ``af`` is computed symbolically as a BDD over letter variables
+and next-state variables, and the successors of a state are the cofactors of that BDD over the
+letter variables (one per distinct successor). Reductions that preserve the language: syntactic
+safety and co-safety states go straight to the accepting component (no jump), jumps whose
+target language is included in another jump's are dropped, states that cannot reach an
+accepting cycle are removed, bisimilar states are merged, and a universal self-loop whose only
+jump leads to a prefix-independent target is replaced by that target.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+from collections import deque
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from automata.ldba import LDBA, Edge, LDBAError, new_manager
+
+__all__ = ["translate", "TranslationLimitError", "DEFAULT_STATE_LIMIT"]
+
+#: Default bound on explored automaton states (initial and accepting components together).
+DEFAULT_STATE_LIMIT = 20_000
+
+#: Above this many mu- plus nu-subformulas in one state, jump guesses are not enumerated.
+MAX_GUESS_FORMULAS = 16
+
+
+class TranslationLimitError(LDBAError):
+    """The automaton would exceed the configured state limit."""
+
+
+# -- an internal, hash-consed LTL in negation normal form ----------
+
+TT, FF = 0, 1
+_MU = frozenset({"F", "U", "M"})
+_NU = frozenset({"G", "R", "W"})
+_TEMPORAL = _MU | _NU | {"X"}
+
+
+class _Core:
+    """Formulas in NNF as integers; ``node[i]`` is ``(kind, *args)``. Smart constructors
+    simplify as they build, so equal formulas are usually the same integer."""
+
+    def __init__(self) -> None:
+        self.nodes: list[tuple[Any, ...]] = [("tt",), ("ff",)]
+        self.ids: dict[tuple[Any, ...], int] = {("tt",): TT, ("ff",): FF}
+        self._implies: dict[tuple[int, int], bool] = {}
+
+    def _mk(self, key: tuple[Any, ...]) -> int:
+        i = self.ids.get(key)
+        if i is None:
+            i = len(self.nodes)
+            self.nodes.append(key)
+            self.ids[key] = i
+        return i
+
+    def kind(self, i: int) -> str:
+        return str(self.nodes[i][0])
+
+    def lit(self, ap: int, positive: bool) -> int:
+        return self._mk(("lit", ap, positive))
+
+    def neg_lit(self, i: int) -> int | None:
+        n = self.nodes[i]
+        return self._mk(("lit", n[1], not n[2])) if n[0] == "lit" else None
+
+    def conj(self, args: Iterable[int]) -> int:
+        flat: set[int] = set()
+        for a in args:
+            k = self.nodes[a][0]
+            if a == FF:
+                return FF
+            if a == TT:
+                continue
+            if k == "and":
+                flat |= self.nodes[a][1]
+            else:
+                flat.add(a)
+        for a in flat:
+            na = self.neg_lit(a)
+            if na is not None and na in flat:
+                return FF
+        if not flat:
+            return TT
+        if len(flat) == 1:
+            return next(iter(flat))
+        return self._mk(("and", frozenset(flat)))
+
+    def disj(self, args: Iterable[int]) -> int:
+        flat: set[int] = set()
+        for a in args:
+            k = self.nodes[a][0]
+            if a == TT:
+                return TT
+            if a == FF:
+                continue
+            if k == "or":
+                flat |= self.nodes[a][1]
+            else:
+                flat.add(a)
+        for a in flat:
+            na = self.neg_lit(a)
+            if na is not None and na in flat:
+                return TT
+        if not flat:
+            return FF
+        if len(flat) == 1:
+            return next(iter(flat))
+        return self._mk(("or", frozenset(flat)))
+
+    def X(self, a: int) -> int:
+        return a if a in (TT, FF) else self._mk(("X", a))
+
+    def F(self, a: int) -> int:
+        if a in (TT, FF) or self.kind(a) == "F":
+            return a
+        if self.kind(a) == "G" and self.kind(self.nodes[a][1]) == "F":
+            return a  # F G F a = G F a
+        return self._mk(("F", a))
+
+    def G(self, a: int) -> int:
+        if a in (TT, FF) or self.kind(a) == "G":
+            return a
+        if self.kind(a) == "F" and self.kind(self.nodes[a][1]) == "G":
+            return a  # G F G a = F G a
+        return self._mk(("G", a))
+
+    def U(self, a: int, b: int) -> int:
+        if b in (TT, FF) or a == FF:
+            return b
+        if a == TT:
+            return self.F(b)
+        if a == b:
+            return a
+        return self._mk(("U", a, b))
+
+    def R(self, a: int, b: int) -> int:
+        if b in (TT, FF) or a == TT:
+            return b
+        if a == FF:
+            return self.G(b)
+        if a == b:
+            return a
+        return self._mk(("R", a, b))
+
+    def W(self, a: int, b: int) -> int:
+        if b == TT or a == TT:
+            return TT
+        if b == FF:
+            return self.G(a)
+        if a == FF:
+            return b
+        if a == b:
+            return a
+        return self._mk(("W", a, b))
+
+    def M(self, a: int, b: int) -> int:
+        if b == FF or a == FF:
+            return FF
+        if b == TT:
+            return self.F(a)
+        if a == TT:
+            return b
+        if a == b:
+            return a
+        return self._mk(("M", a, b))
+
+    def make(self, kind: str, args: Sequence[int]) -> int:
+        if kind in ("X", "F", "G"):
+            return int(getattr(self, kind)(args[0]))
+        return int(getattr(self, kind)(args[0], args[1]))
+
+    def neg(self, i: int) -> int:
+        """The NNF negation of formula ``i``."""
+        n = self.nodes[i]
+        k = n[0]
+        if k == "tt":
+            return FF
+        if k == "ff":
+            return TT
+        if k == "lit":
+            return self.lit(n[1], not n[2])
+        if k == "and":
+            return self.disj(self.neg(a) for a in n[1])
+        if k == "or":
+            return self.conj(self.neg(a) for a in n[1])
+        if k == "X":
+            return self.X(self.neg(n[1]))
+        if k == "F":
+            return self.G(self.neg(n[1]))
+        if k == "G":
+            return self.F(self.neg(n[1]))
+        dual = {"U": "R", "R": "U", "W": "M", "M": "W"}[k]
+        return self.make(dual, [self.neg(n[1]), self.neg(n[2])])
+
+    def implies(self, i: int, j: int) -> bool:
+        """A sound, incomplete syntactic check that formula ``i`` implies formula ``j``."""
+        key = (i, j)
+        memo = self._implies
+        if key in memo:
+            return memo[key]
+        memo[key] = False  # guards against cycles while computing
+        r = self._implies_rules(i, j)
+        memo[key] = r
+        return r
+
+    def _implies_rules(self, i: int, j: int) -> bool:
+        if i == j or i == FF or j == TT:
+            return True
+        a, b = self.nodes[i], self.nodes[j]
+        ka, kb = a[0], b[0]
+        if ka == "or":
+            return all(self.implies(x, j) for x in a[1])
+        if kb == "and":
+            return all(self.implies(i, y) for y in b[1])
+        if ka == "and" and any(self.implies(x, j) for x in a[1]):
+            return True
+        if kb == "or" and any(self.implies(i, y) for y in b[1]):
+            return True
+        if kb == "F" and self.implies(i, b[1]):
+            return True
+        if ka == "G" and self.implies(a[1], j):
+            return True
+        if ka == kb and ka in ("X", "F", "G"):
+            return self.implies(a[1], b[1])
+        if ka == kb and ka in ("U", "R", "W", "M"):
+            return self.implies(a[1], b[1]) and self.implies(a[2], b[2])
+        if (ka, kb) in (("U", "W"), ("M", "R")):
+            return self.implies(a[1], b[1]) and self.implies(a[2], b[2])
+        if ka in ("U", "W") and self.implies(a[1], j) and self.implies(a[2], j):
+            return True  # a U b holds now only if a or b does
+        if ka in ("R", "M") and self.implies(a[2], j):
+            return True  # a R b needs b now
+        if ka == "U" and kb == "F" and self.implies(a[2], b[1]):
+            return True
+        if ka == "M" and kb == "F" and self.implies(a[1], b[1]):
+            return True
+        if ka == "G" and kb in ("R", "W"):
+            return self.implies(a[1], b[2] if kb == "R" else b[1])
+        if ka == "G" and kb == "G":
+            return self.implies(a[1], b[1])
+        return False
+
+    def subformulas(self, roots: Iterable[int]) -> set[int]:
+        seen: set[int] = set()
+        todo = list(roots)
+        while todo:
+            i = todo.pop()
+            if i in seen:
+                continue
+            seen.add(i)
+            n = self.nodes[i]
+            if n[0] in ("and", "or"):
+                todo.extend(n[1])
+            elif n[0] in _TEMPORAL:
+                todo.extend(n[1:])
+        return seen
+
+    # [X]_nu and [Y]_mu of the Master Theorem, memoised per set.
+    def nu(self, i: int, xs: frozenset[int], memo: dict[int, int]) -> int:
+        if i in memo:
+            return memo[i]
+        n = self.nodes[i]
+        k = n[0]
+        if k in ("tt", "ff", "lit"):
+            r = i
+        elif k in ("and", "or"):
+            parts = [self.nu(a, xs, memo) for a in n[1]]
+            r = self.conj(parts) if k == "and" else self.disj(parts)
+        elif k == "F":
+            r = TT if i in xs else FF
+        elif k == "U":
+            r = self.W(self.nu(n[1], xs, memo), self.nu(n[2], xs, memo)) if i in xs else FF
+        elif k == "M":
+            r = self.R(self.nu(n[1], xs, memo), self.nu(n[2], xs, memo)) if i in xs else FF
+        else:
+            r = self.make(k, [self.nu(a, xs, memo) for a in n[1:]])
+        memo[i] = r
+        return r
+
+    def mu(self, i: int, ys: frozenset[int], memo: dict[int, int]) -> int:
+        if i in memo:
+            return memo[i]
+        n = self.nodes[i]
+        k = n[0]
+        if k in ("tt", "ff", "lit"):
+            r = i
+        elif k in ("and", "or"):
+            parts = [self.mu(a, ys, memo) for a in n[1]]
+            r = self.conj(parts) if k == "and" else self.disj(parts)
+        elif k == "G":
+            r = TT if i in ys else FF
+        elif k == "W":
+            r = TT if i in ys else self.U(self.mu(n[1], ys, memo), self.mu(n[2], ys, memo))
+        elif k == "R":
+            r = TT if i in ys else self.M(self.mu(n[1], ys, memo), self.mu(n[2], ys, memo))
+        else:
+            r = self.make(k, [self.mu(a, ys, memo) for a in n[1:]])
+        memo[i] = r
+        return r
+
+
+# -- from automata.formula to the core ----------
+
+
+def _to_core(phi: Any, core: _Core, aps: list[Any], ap_ids: dict[Any, int]) -> int:
+    from automata import formula as fm
+
+    memo: dict[tuple[int, bool], int] = {}
+
+    def ap(f: Any) -> int:
+        i = ap_ids.get(f)
+        if i is None:
+            i = ap_ids[f] = len(aps)
+            aps.append(f)
+        return i
+
+    def go(f: Any, pos: bool) -> int:
+        key = (id(f), pos)
+        if key in memo:
+            return memo[key]
+        r = _convert(f, pos)
+        memo[key] = r
+        return r
+
+    def _convert(f: Any, pos: bool) -> int:
+        if isinstance(f, fm.Const):
+            return TT if f.value == pos else FF
+        if f.is_atom:
+            return core.lit(ap(f), pos)
+        if isinstance(f, fm.Not):
+            return go(f.arg, not pos)
+        if isinstance(f, fm.And | fm.Or):
+            parts = [go(a, pos) for a in f.args]
+            return core.conj(parts) if isinstance(f, fm.And) == pos else core.disj(parts)
+        if isinstance(f, fm.Implies):
+            if pos:
+                return core.disj([go(f.left, False), go(f.right, True)])
+            return core.conj([go(f.left, True), go(f.right, False)])
+        if isinstance(f, fm.Equiv | fm.Xor):
+            same = isinstance(f, fm.Equiv) == pos
+            a, na = go(f.left, True), go(f.left, False)
+            b, nb = go(f.right, True), go(f.right, False)
+            if same:
+                return core.disj([core.conj([a, b]), core.conj([na, nb])])
+            return core.disj([core.conj([a, nb]), core.conj([na, b])])
+        if isinstance(f, fm.Next):
+            return core.X(go(f.arg, pos))
+        if getattr(f, "is_bounded", False):
+            raise LDBAError(f"bounded operator left after unrolling: {f}")
+        if isinstance(f, fm.Finally):
+            return core.F(go(f.arg, True)) if pos else core.G(go(f.arg, False))
+        if isinstance(f, fm.Globally):
+            return core.G(go(f.arg, True)) if pos else core.F(go(f.arg, False))
+        pair = (go(f.left, pos), go(f.right, pos))
+        if isinstance(f, fm.Until):
+            return core.U(*pair) if pos else core.R(*pair)
+        if isinstance(f, fm.Release):
+            return core.R(*pair) if pos else core.U(*pair)
+        if isinstance(f, fm.WeakUntil):
+            return core.W(*pair) if pos else core.M(*pair)
+        if isinstance(f, fm.StrongRelease):
+            return core.M(*pair) if pos else core.W(*pair)
+        raise LDBAError(f"cannot translate {type(f).__name__}")
+
+    return go(phi, True)
+
+
+# -- the symbolic "after" function ----------
+
+
+class _Symbolic:
+    """BDD encodings: letter variables ``a{i}`` on top, then next-state variables: ``p{i}`` for
+    a proposition read at the next step and ``t{j}`` for temporal subformula ``j``."""
+
+    def __init__(self, core: _Core, n_aps: int) -> None:
+        self.core = core
+        self.n_aps = n_aps
+        self.bdd = new_manager(n_aps)
+        if n_aps:
+            self.bdd.declare(*(f"p{i}" for i in range(n_aps)))
+        self.true, self.false = self.bdd.true, self.bdd.false
+        self._enc: dict[int, Any] = {}
+        self._af: dict[int, Any] = {}
+        self._tvar: dict[int, Any] = {}
+        self._succ: dict[Any, list[tuple[Any, Any]]] = {}
+        self._norm: dict[Any, Any] = {}
+        self._letter_map = {f"p{i}": self.bdd.var(f"a{i}") for i in range(n_aps)}
+
+    def tvar(self, j: int) -> Any:
+        v = self._tvar.get(j)
+        if v is None:
+            self.bdd.declare(f"t{j}")
+            v = self._tvar[j] = self.bdd.var(f"t{j}")
+        return v
+
+    def enc(self, i: int) -> Any:
+        """Formula ``i`` as a state: a BDD over next-state variables."""
+        r = self._enc.get(i)
+        if r is not None:
+            return r
+        n = self.core.nodes[i]
+        k = n[0]
+        if k == "tt":
+            r = self.true
+        elif k == "ff":
+            r = self.false
+        elif k == "lit":
+            v = self.bdd.var(f"p{n[1]}")
+            r = v if n[2] else ~v
+        elif k == "and":
+            r = self.true
+            for a in n[1]:
+                r &= self.enc(a)
+        elif k == "or":
+            r = self.false
+            for a in n[1]:
+                r |= self.enc(a)
+        else:
+            r = self.tvar(i)
+        self._enc[i] = r
+        return r
+
+    def af(self, i: int) -> Any:
+        """``af(i, sigma)`` for all letters at once: a BDD over letter and next-state vars."""
+        r = self._af.get(i)
+        if r is not None:
+            return r
+        n = self.core.nodes[i]
+        k = n[0]
+        if k == "tt":
+            r = self.true
+        elif k == "ff":
+            r = self.false
+        elif k == "lit":
+            v = self.bdd.var(f"a{n[1]}")
+            r = v if n[2] else ~v
+        elif k == "and":
+            r = self.true
+            for a in n[1]:
+                r &= self.af(a)
+        elif k == "or":
+            r = self.false
+            for a in n[1]:
+                r |= self.af(a)
+        elif k == "X":
+            r = self.enc(n[1])
+        elif k == "F":
+            r = self.af(n[1]) | self.tvar(i)
+        elif k == "G":
+            r = self.af(n[1]) & self.tvar(i)
+        elif k in ("U", "W"):
+            r = self.af(n[2]) | (self.af(n[1]) & self.tvar(i))
+        else:  # R, M
+            r = self.af(n[2]) & (self.af(n[1]) | self.tvar(i))
+        self._af[i] = r
+        return r
+
+    def temporal_support(self, u: Any) -> list[int]:
+        return sorted(int(v[1:]) for v in self.bdd.support(u) if v[0] == "t")
+
+    def successors(self, u: Any) -> list[tuple[Any, Any]]:
+        """``[(guard, successor)]`` of state ``u``: distinct successors, disjoint guards."""
+        cached = self._succ.get(u)
+        if cached is not None:
+            return cached
+        sub = dict(self._letter_map)
+        for j in self.temporal_support(u):
+            sub[f"t{j}"] = self.af(j)
+        f = self.bdd.let(sub, u) if sub else u
+        groups: dict[Any, Any] = {}
+        stack = [(f, self.true)]
+        while stack:
+            g, guard = stack.pop()
+            var = g.var
+            if var is None or var[0] != "a":
+                g = self.normalize(g)
+                groups[g] = groups.get(g, self.false) | guard
+                continue
+            v = self.bdd.var(var)
+            stack.append((self.bdd.let({var: False}, g), guard & ~v))
+            stack.append((self.bdd.let({var: True}, g), guard & v))
+        out = list(groups.items())
+        out = [(guard, s) for s, guard in out]
+        self._succ[u] = out
+        return out
+
+    def normalize(self, u: Any) -> Any:
+        """A canonical representative of ``u`` modulo known implications between its atoms.
+
+        Where atom ``i`` implies atom ``j``, valuations with ``i`` true and ``j`` false cannot
+        happen, so ``i`` may be replaced by ``i & j`` without changing the language:
+        ``G a | F G a`` becomes ``F G a``. The result is an equivalent formula that is still
+        monotone in its temporal atoms, as the Master Theorem's jumps require.
+        """
+        r = self._norm.get(u)
+        if r is not None:
+            return r
+        core = self.core
+        atoms: list[tuple[str, int]] = [(f"t{j}", j) for j in self.temporal_support(u)]
+        atoms += [(v, core.lit(int(v[1:]), True)) for v in sorted(self.bdd.support(u))
+                  if v[0] == "p"]
+        f = u
+        if len(atoms) > 1:
+            # Only temporal atoms are replaced: they occur positively, literals may not.
+            for vi, i in atoms:
+                if vi[0] != "t":
+                    continue
+                for vj, j in atoms:
+                    if i == j:
+                        continue
+                    # Only monotone substitutions: the jumps' [X]_nu and [Y]_mu need every
+                    # temporal atom to occur positively (negation normal form).
+                    if core.implies(i, j):
+                        f = self.bdd.let({vi: self.bdd.var(vi) & self.bdd.var(vj)}, f)
+        self._norm[u] = f
+        self._norm[f] = f
+        return f
+
+    def compose_atoms(self, u: Any, fn: Any) -> Any:
+        """Replace each temporal atom ``t{j}`` of ``u`` by ``enc(fn(j))``."""
+        sub = {f"t{j}": self.enc(fn(j)) for j in self.temporal_support(u)}
+        return self.bdd.let(sub, u) if sub else u
+
+    def closure(self, u: Any) -> set[int]:
+        return self.core.subformulas(self.temporal_support(u))
+
+
+# -- the automaton ----------
+
+
+@dataclass(frozen=True)
+class _Acc:
+    """An accepting-component state: safety part, obligations (GF), round-robin index, tracker."""
+
+    safety: Any
+    obligations: tuple[int, ...]
+    index: int
+    tracker: Any
+
+
+def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
+    """Properties that the canonical guess (what really holds infinitely often / almost
+    always) always has; guesses without them are never needed."""
+    for i in xs:
+        n = core.nodes[i]
+        if n[0] == "F" and core.kind(n[1]) in _MU and n[1] not in xs:
+            return False
+        if n[0] == "U" and core.kind(n[2]) in _MU and n[2] not in xs:
+            return False
+        if n[0] == "M" and any(core.kind(a) in _MU and a not in xs for a in n[1:]):
+            return False
+    for i in ys:
+        n = core.nodes[i]
+        if n[0] == "G":
+            a = n[1]
+            if core.kind(a) in _NU and a not in ys:
+                return False
+            if core.kind(a) in _MU and a not in xs:
+                return False
+        if n[0] == "R":
+            b = n[2]
+            if core.kind(b) in _NU and b not in ys:
+                return False
+            if core.kind(b) in _MU and b not in xs:
+                return False
+    return True
+
+
+class _Builder:
+    def __init__(self, sym: _Symbolic, state_limit: int) -> None:
+        self.sym = sym
+        self.core = sym.core
+        self.bdd = sym.bdd
+        self.limit = state_limit
+        self.ids: dict[Any, int] = {}
+        self.keys: list[Any] = []
+        self.edges: list[list[tuple[Any, int]]] = []
+        self.eps: list[list[int]] = []
+        self.initial_component: set[int] = set()
+        self.accepting: set[int] = set()
+        self.aps_text: list[str] = []
+
+    def _id(self, key: Any, initial: bool) -> tuple[int, bool]:
+        i = self.ids.get(key)
+        if i is not None:
+            return i, False
+        if len(self.keys) >= self.limit:
+            raise TranslationLimitError(
+                f"the automaton exceeds the state limit of {self.limit} states; raise "
+                "state_limit (--state-limit) or simplify the formula"
+            )
+        i = self.ids[key] = len(self.keys)
+        self.keys.append(key)
+        self.edges.append([])
+        self.eps.append([])
+        if initial:
+            self.initial_component.add(i)
+        return i, True
+
+    def _kinds(self, u: Any) -> tuple[bool, bool]:
+        sub = self.sym.closure(u)
+        has_mu = any(self.core.kind(i) in _MU for i in sub)
+        has_nu = any(self.core.kind(i) in _NU for i in sub)
+        return has_mu, has_nu
+
+    def _state_key(self, u: Any) -> Any:
+        """Where formula-state ``u`` lives: the accepting component for syntactic safety and
+        co-safety formulas (no jump needed), the initial component otherwise."""
+        has_mu, has_nu = self._kinds(u)
+        if not has_mu:
+            return _Acc(u, (), 0, self.sym.true)
+        if not has_nu:
+            return _Acc(self.sym.true, (), 0, u)
+        return ("I", u)
+
+    def build(self, root: int) -> int:
+        u0 = self.sym.normalize(self.sym.enc(root))
+        if u0 == self.sym.false:
+            return -1
+        start, _ = self._id(self._state_key(u0), initial=True)
+        if isinstance(self.keys[start], _Acc):
+            self.initial_component.discard(start)
+        queue = deque([start])
+        while queue:
+            q = queue.popleft()
+            key = self.keys[q]
+            if isinstance(key, _Acc):
+                succ = self._acc_successors(key)
+                if key.tracker == self.sym.true:
+                    self.accepting.add(q)
+                for guard, nkey in succ:
+                    t, new = self._id(nkey, initial=False)
+                    self.edges[q].append((guard, t))
+                    if new:
+                        queue.append(t)
+            else:
+                u = key[1]
+                for guard, v in self.sym.successors(u):
+                    if v == self.sym.false:
+                        continue
+                    nkey = self._state_key(v)
+                    t, new = self._id(nkey, initial=not isinstance(nkey, _Acc))
+                    self.edges[q].append((guard, t))
+                    if new:
+                        queue.append(t)
+                for jkey in self._jumps(u):
+                    t, new = self._id(jkey, initial=False)
+                    if t not in self.eps[q]:
+                        self.eps[q].append(t)
+                    if new:
+                        queue.append(t)
+        return start
+
+    def _acc_successors(self, key: _Acc) -> list[tuple[Any, _Acc]]:
+        sym = self.sym
+        safe = sym.successors(key.safety)
+        k = len(key.obligations)
+        if key.tracker == sym.true:
+            if k == 0:
+                trk = [(sym.true, sym.true)]
+                nindex = 0
+            else:
+                nindex = (key.index + 1) % k
+                fresh = sym.normalize(sym.enc(self.core.F(key.obligations[nindex])))
+                trk = sym.successors(fresh)
+        else:
+            nindex = key.index
+            trk = sym.successors(key.tracker)
+        out = []
+        for g1, s1 in safe:
+            if s1 == sym.false:
+                continue
+            for g2, s2 in trk:
+                g = g1 & g2
+                if g == sym.false or s2 == sym.false:
+                    continue
+                out.append((g, _Acc(s1, key.obligations, nindex, s2)))
+        return out
+
+    def _jumps(self, u: Any) -> list[_Acc]:
+        core, sym = self.core, self.sym
+        mus, inside = self._guessable(u)
+        nus = sorted(set().union(*inside.values())) if inside else []
+        if len(mus) + len(nus) > MAX_GUESS_FORMULAS:
+            raise TranslationLimitError(
+                f"a state has {len(mus) + len(nus)} F/U/M/G/R/W subformulas; more than "
+                f"{MAX_GUESS_FORMULAS} make too many jump guesses"
+            )
+        targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
+        for rx in range(len(mus) + 1):
+            for xs_t in itertools.combinations(mus, rx):
+                xs = frozenset(xs_t)
+                # Only nu-subformulas inside a guessed mu-subformula matter (through [Y]_mu);
+                # leaving others out of Y only weakens the target.
+                ys_cand = sorted(set().union(*(inside[x] for x in xs))) if xs else []
+                for ry in range(len(ys_cand) + 1):
+                    for ys_t in itertools.combinations(ys_cand, ry):
+                        ys = frozenset(ys_t)
+                        if not _closure_ok(core, xs, ys):
+                            continue
+                        t = self._jump_target(u, xs, ys)
+                        if t is not None:
+                            targets.setdefault((t.safety, frozenset(t.obligations)), t)
+        return _undominated(sym, list(targets.values()))
+
+    def _guessable(self, u: Any) -> tuple[list[int], dict[int, set[int]]]:
+        """mu-subformulas worth guessing, each with the nu-subformulas inside it.
+
+        A co-safety mu-subformula outside the scope of every nu-operator is settled by the
+        initial component itself (``af`` turns it to true once it holds), so it need never be
+        guessed to hold infinitely often.
+        """
+        core = self.core
+        under_nu: dict[int, bool] = {}
+        todo = [(j, False) for j in self.sym.temporal_support(u)]
+        while todo:
+            i, flag = todo.pop()
+            if under_nu.get(i, False) or (i in under_nu and not flag):
+                continue
+            under_nu[i] = flag or under_nu.get(i, False)
+            n = core.nodes[i]
+            k = n[0]
+            if k in ("and", "or"):
+                todo.extend((a, flag) for a in n[1])
+            elif k in _TEMPORAL:
+                todo.extend((a, flag or k in _NU) for a in n[1:])
+        mus: list[int] = []
+        inside: dict[int, set[int]] = {}
+        for i in sorted(under_nu):
+            if core.kind(i) not in _MU:
+                continue
+            nus = {j for j in core.subformulas([i]) if core.kind(j) in _NU}
+            if under_nu[i] or nus:
+                mus.append(i)
+                inside[i] = nus
+        return mus, inside
+
+    def _jump_target(self, u: Any, xs: frozenset[int], ys: frozenset[int]) -> _Acc | None:
+        core, sym = self.core, self.sym
+        memo_nu: dict[int, int] = {}
+        memo_mu: dict[int, int] = {}
+        safety = sym.compose_atoms(u, lambda j: core.nu(j, xs, memo_nu))
+        for y in ys:
+            safety &= sym.enc(core.G(core.nu(y, xs, memo_nu)))
+        safety = sym.normalize(safety)
+        if safety == sym.false:
+            return None
+        obligations = set()
+        for x in xs:
+            c = core.mu(x, ys, memo_mu)
+            if c == FF:
+                return None
+            if c != TT:
+                obligations.add(c)
+        # GF c implies GF c' when c implies c': keep only the strongest obligations.
+        encs = {c: sym.enc(c) for c in obligations}
+        strongest = tuple(sorted(
+            c for c in obligations
+            if not any(d != c and (encs[d] & ~encs[c]) == sym.false
+                       and not ((encs[c] & ~encs[d]) == sym.false and d > c)
+                       for d in obligations)
+        ))
+        tracker = sym.normalize(sym.enc(core.F(strongest[0]))) if strongest else sym.true
+        return _Acc(safety, strongest, 0, tracker)
+
+
+def _undominated(sym: _Symbolic, targets: list[_Acc]) -> list[_Acc]:
+    """Drop jump targets whose language is included in another target's language."""
+    def implies(a: Any, b: Any) -> bool:
+        return bool((a & ~b) == sym.false)
+
+    def included(t1: _Acc, t2: _Acc) -> bool:  # L(t1) <= L(t2)
+        if not implies(t1.safety, t2.safety):
+            return False
+        o1 = [sym.enc(c) for c in t1.obligations]
+        return all(any(implies(c1, sym.enc(c2)) for c1 in o1) for c2 in t2.obligations)
+
+    keep: list[_Acc] = []
+    for i, t in enumerate(targets):
+        dominated = False
+        for j, other in enumerate(targets):
+            if i == j or not included(t, other):
+                continue
+            # Equal languages: keep the first one only.
+            if not included(other, t) or j < i:
+                dominated = True
+                break
+        if not dominated:
+            keep.append(t)
+    return keep
+
+
+# -- reductions ----------
+
+
+@dataclass
+class _Graph:
+    edges: list[list[tuple[Any, int]]]
+    eps: list[list[int]]
+    accepting: set[int]
+    initial_component: set[int]
+    initial: int
+    names: list[str]
+    #: accepting-component states whose safety part is true: their language is prefix
+    #: independent (only GF obligations remain)
+    free: set[int]
+
+
+def _trim(g: _Graph, bdd: Any) -> _Graph:
+    """Keep the states reachable from the initial state that can reach an accepting cycle."""
+    n = len(g.edges)
+    succ = {q: [t for _, t in g.edges[q]] + list(g.eps[q]) for q in range(n)}
+    from automata.ldba import _cyclic_sccs
+
+    good: set[int] = set()
+    for comp in _cyclic_sccs(succ):
+        if any(q in g.accepting for q in comp):
+            good |= set(comp)
+    pred: dict[int, list[int]] = {q: [] for q in range(n)}
+    for q, ts in succ.items():
+        for t in ts:
+            pred[t].append(q)
+    live = set(good)
+    todo = list(good)
+    while todo:
+        t = todo.pop()
+        for q in pred[t]:
+            if q not in live:
+                live.add(q)
+                todo.append(q)
+    reach = {g.initial} if g.initial in live else set()
+    todo = list(reach)
+    while todo:
+        q = todo.pop()
+        for t in succ[q]:
+            if t in live and t not in reach:
+                reach.add(t)
+                todo.append(t)
+    return _renumber(g, sorted(reach, key=lambda q: (q != g.initial, q)), bdd)
+
+
+def _renumber(g: _Graph, order: list[int], bdd: Any) -> _Graph:
+    new = {q: i for i, q in enumerate(order)}
+    edges = []
+    for q in order:
+        merged: dict[int, Any] = {}
+        for guard, t in g.edges[q]:
+            if t in new:
+                merged[new[t]] = merged.get(new[t], bdd.false) | guard
+        edges.append([(guard, t) for t, guard in sorted(merged.items())])
+    eps = [sorted({new[t] for t in g.eps[q] if t in new}) for q in order]
+    return _Graph(
+        edges, eps,
+        {new[q] for q in g.accepting if q in new},
+        {new[q] for q in g.initial_component if q in new},
+        new.get(g.initial, 0),
+        [g.names[q] for q in order],
+        {new[q] for q in g.free if q in new},
+    )
+
+
+def _bisimulation(g: _Graph, bdd: Any) -> _Graph:
+    """Merge bisimilar states (same component, acceptance, and successor blocks per letter)."""
+    n = len(g.edges)
+    block = [(q in g.initial_component, q in g.accepting) for q in range(n)]
+    ids: dict[Any, int] = {}
+    part = [ids.setdefault(b, len(ids)) for b in block]
+    while True:
+        sigs: dict[Any, int] = {}
+        new_part = []
+        for q in range(n):
+            merged: dict[int, Any] = {}
+            for guard, t in g.edges[q]:
+                merged[part[t]] = merged.get(part[t], bdd.false) | guard
+            sig = (part[q], frozenset(merged.items()), frozenset(part[t] for t in g.eps[q]))
+            new_part.append(sigs.setdefault(sig, len(sigs)))
+        if len(sigs) == len(set(part)):
+            part = new_part
+            break
+        part = new_part
+    reps: dict[int, int] = {}
+    for q in range(n):
+        reps.setdefault(part[q], q)
+    if len(reps) == n:
+        return g
+    rep_of = [reps[part[q]] for q in range(n)]
+    edges = [[(guard, rep_of[t]) for guard, t in g.edges[q]] for q in range(n)]
+    eps = [[rep_of[t] for t in g.eps[q]] for q in range(n)]
+    free = {rep_of[q] for q in g.free}  # bisimilar states have the same language
+    g2 = _Graph(edges, eps, g.accepting, g.initial_component, rep_of[g.initial], g.names, free)
+    return _renumber(g2, sorted(set(rep_of), key=lambda q: (q != g2.initial, q)), bdd)
+
+
+def _skip_prefix_independent(g: _Graph, bdd: Any) -> _Graph:
+    """An initial-component state that loops on every letter and has a single jump, to a
+    target whose language is prefix independent (safety part true), accepts exactly that
+    target's language: let the target take its place."""
+    changed = False
+    for q in sorted(g.initial_component):
+        if len(g.eps[q]) != 1 or g.eps[q][0] not in g.free:
+            continue
+        loops = [guard for guard, t in g.edges[q] if t == q]
+        if len(loops) != 1 or loops[0] != bdd.true or len(g.edges[q]) != 1:
+            continue
+        target = g.eps[q][0]
+        for p in range(len(g.edges)):
+            g.edges[p] = [(guard, target if t == q else t) for guard, t in g.edges[p]]
+            g.eps[p] = [target if t == q else t for t in g.eps[p]]
+        if g.initial == q:
+            g.initial = target
+        g.edges[q], g.eps[q] = [], []
+        changed = True
+    if not changed:
+        return g
+    return _trim(g, bdd)
+
+
+# -- entry point ----------
+
+
+def translate(
+    phi: Any,
+    *,
+    state_limit: int = DEFAULT_STATE_LIMIT,
+    reduce: bool = True,
+) -> LDBA:
+    """An LDBA accepting exactly the words (label sequences) that satisfy ``phi``.
+
+    ``phi`` is a formula or formula text; bounded operators are unrolled first
+    (``docs/corrections.md``, section 1). The automaton's ``aps`` are the atomic propositions
+    of ``phi`` in order of first appearance, and letter bit ``i`` is the truth of ``aps[i]``.
+    A :class:`TranslationLimitError` stops translations that would exceed ``state_limit``
+    states. ``reduce=False`` skips the language-preserving reductions (for testing).
+    """
+    from automata.formula import Formula, atoms
+    from automata.transform import unroll
+
+    if isinstance(phi, str):
+        from automata.syntax import parse
+
+        phi = parse(phi)
+    if not isinstance(phi, Formula):
+        raise LDBAError(f"translate expects a formula or formula text, got {type(phi).__name__}")
+    if state_limit < 1:
+        raise LDBAError(f"state_limit must be positive, got {state_limit}")
+    flat = unroll(phi)
+    core = _Core()
+    aps: list[Any] = list(atoms(phi))
+    ap_ids = {a: i for i, a in enumerate(aps)}
+    old_limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old_limit, 20_000))
+    try:
+        root = _to_core(flat, core, aps, ap_ids)
+        sym = _Symbolic(core, len(aps))
+        builder = _Builder(sym, state_limit)
+        start = builder.build(root)
+    finally:
+        sys.setrecursionlimit(old_limit)
+    bdd = sym.bdd
+    if start < 0:  # the formula is unsatisfiable: no state at all is the smallest automaton
+        return LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
+                    str(phi))
+    from automata.syntax import to_text
+
+    builder.aps_text = [_ap_text(to_text(a)) for a in aps]
+    names = [_describe(builder, k) for k in builder.keys]
+    free = {q for q, k in enumerate(builder.keys)
+            if isinstance(k, _Acc) and k.safety == sym.true}
+    g = _Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
+               names, free)
+    if reduce:
+        g = _trim(g, bdd)
+        g = _bisimulation(g, bdd)
+        g = _skip_prefix_independent(g, bdd)
+        g = _bisimulation(g, bdd)
+    if not g.edges:
+        return LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
+                    str(phi))
+    return LDBA(
+        aps=tuple(aps),
+        initial=g.initial,
+        edges=tuple(tuple(Edge(guard, t) for guard, t in es) for es in g.edges),
+        epsilon=tuple(tuple(e) for e in g.eps),
+        accepting=frozenset(g.accepting),
+        initial_component=frozenset(g.initial_component),
+        bdd=bdd,
+        state_names=tuple(g.names),
+        name=str(phi),
+    )
+
+
+def _ap_text(text: str) -> str:
+    return text if text.isidentifier() else f"({text})"
+
+
+def _describe(builder: _Builder, key: Any) -> str:
+    text = _state_text(builder, key[1]) if not isinstance(key, _Acc) else None
+    if text is not None:
+        return text
+    assert isinstance(key, _Acc)
+    safety = _state_text(builder, key.safety)
+    if not key.obligations and key.tracker == builder.sym.true:
+        return f"{safety} ;"
+    if not key.obligations:
+        return f"{safety} ; {_state_text(builder, key.tracker)}"
+    obl = ", ".join(_core_text(builder.core, c, builder.aps_text) for c in key.obligations)
+    trk = _state_text(builder, key.tracker)
+    return f"{safety} ; GF[{obl}] #{key.index}: {trk}"
+
+
+def _state_text(builder: _Builder, u: Any) -> str:
+    bdd, sym = builder.bdd, builder.sym
+    if u == sym.true:
+        return "tt"
+    if u == sym.false:
+        return "ff"
+    support = sorted(bdd.support(u))
+    if len(support) > 12:
+        return f"<{len(support)} subformulas>"
+    terms = []
+    stack: list[tuple[Any, list[str]]] = [(u, [])]
+    while stack:
+        f, lits = stack.pop()
+        if f == sym.false:
+            continue
+        if f == sym.true:
+            terms.append(" & ".join(lits) if lits else "tt")
+            continue
+        var = f.var
+        text = _var_text(builder, var)
+        stack.append((bdd.let({var: False}, f), [*lits, f"!{text}"]))
+        stack.append((bdd.let({var: True}, f), [*lits, text]))
+    if len(terms) == 1:
+        return terms[0]
+    return " | ".join(f"({t})" if "&" in t else t for t in terms)
+
+
+def _var_text(builder: _Builder, var: str) -> str:
+    if var[0] == "p":
+        return builder.aps_text[int(var[1:])]
+    return _core_text(builder.core, int(var[1:]), builder.aps_text)
+
+
+def _core_text(core: _Core, i: int, aps_text: Sequence[str]) -> str:
+    n = core.nodes[i]
+    k = n[0]
+    if k == "tt":
+        return "tt"
+    if k == "ff":
+        return "ff"
+    if k == "lit":
+        return aps_text[n[1]] if n[2] else "!" + aps_text[n[1]]
+    if k in ("and", "or"):
+        op = " & " if k == "and" else " | "
+        return "(" + op.join(sorted(_core_text(core, a, aps_text) for a in n[1])) + ")"
+    if k in ("X", "F", "G"):
+        return f"{k}{_wrap(core, n[1], aps_text)}"
+    return f"({_core_text(core, n[1], aps_text)} {k} {_core_text(core, n[2], aps_text)})"
+
+
+def _wrap(core: _Core, i: int, aps_text: Sequence[str]) -> str:
+    t = _core_text(core, i, aps_text)
+    return t if core.kind(i) in ("lit", "and", "or", "X", "F", "G", "tt", "ff") else f"({t})"

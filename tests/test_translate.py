@@ -1,0 +1,134 @@
+"""The iLTL-to-LDBA translator against the reference evaluator, on random formulas and words."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from automata import formula as fm
+from automata.ldba import LDBAError, check_ldba
+from automata.semantics import evaluate
+from automata.syntax import parse
+from automata.translate import TranslationLimitError, translate
+
+PROPS = [fm.prop(n) for n in "abc"]
+
+
+def random_formula(rng: np.random.Generator, depth: int) -> fm.Formula:
+    """A random formula over a, b, c with every operator, bounded ones included."""
+    if depth == 0 or rng.random() < 0.2:
+        r = rng.random()
+        if r < 0.05:
+            return fm.TRUE if rng.random() < 0.5 else fm.FALSE
+        return PROPS[rng.integers(3)]
+    op = rng.integers(16)
+    a = random_formula(rng, depth - 1)
+    if op == 0:
+        return ~a
+    if op == 1:
+        return fm.X(a)
+    if op == 2:
+        return fm.F(a)
+    if op == 3:
+        return fm.G(a)
+    if op == 4:
+        lo = int(rng.integers(0, 2))
+        return (fm.F if rng.random() < 0.5 else fm.G)(a, (lo, lo + int(rng.integers(0, 3))))
+    b = random_formula(rng, depth - 1)
+    binary = [
+        lambda: a & b, lambda: a | b, lambda: fm.implies(a, b), lambda: fm.iff(a, b),
+        lambda: fm.xor(a, b), lambda: fm.U(a, b), lambda: fm.R(a, b), lambda: fm.W(a, b),
+        lambda: fm.M(a, b), lambda: fm.U(a, b, int(rng.integers(0, 3))),
+        lambda: fm.R(a, b, (1, 2)),
+    ]
+    return binary[int(op - 5)]()
+
+
+def random_word(rng: np.random.Generator) -> tuple[list[int], list[int]]:
+    prefix = rng.integers(0, 8, size=int(rng.integers(0, 5))).tolist()
+    loop = rng.integers(0, 8, size=int(rng.integers(1, 5))).tolist()
+    return prefix, loop
+
+
+def letter_sets(word: list[int], aps: tuple[fm.Formula, ...]) -> list[set[fm.Formula]]:
+    return [{p for p in PROPS if x >> PROPS.index(p) & 1} for x in word]
+
+
+def ldba_letter(x: int, aps: tuple[fm.Formula, ...]) -> int:
+    """Re-index a letter over (a, b, c) to the automaton's own AP order."""
+    return sum(1 << i for i, p in enumerate(aps) if x >> PROPS.index(p) & 1)
+
+
+def check_agreement(phi: fm.Formula, words: list[tuple[list[int], list[int]]]) -> int:
+    auto = translate(phi)
+    check_ldba(auto)
+    for prefix, loop in words:
+        expected = evaluate(phi, letter_sets(prefix, auto.aps), letter_sets(loop, auto.aps))
+        got = auto.accepts([ldba_letter(x, auto.aps) for x in prefix],
+                           [ldba_letter(x, auto.aps) for x in loop])
+        assert got == expected, f"{phi} on {prefix} ({loop})^w: LDBA {got}, evaluator {expected}"
+    return len(words)
+
+
+def test_twenty_thousand_formula_word_pairs():
+    rng = np.random.default_rng(20240613)
+    checked = 0
+    for _ in range(400):
+        phi = random_formula(rng, 4)
+        checked += check_agreement(phi, [random_word(rng) for _ in range(50)])
+    assert checked >= 20_000
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), depth=st.integers(1, 5))
+def test_translation_matches_evaluator_property(seed, depth):
+    rng = np.random.default_rng(seed)
+    phi = random_formula(rng, depth)
+    check_agreement(phi, [random_word(rng) for _ in range(20)])
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["G a", "F a", "G F a", "F G a", "a U b", "G(a -> F b)", "GFa & GFb", "a W b", "a M b",
+     "a R b", "X X a", "F[2:4] a", "G[0:3] (a | X b)", "a U[<=2] b", "(a U b) U c",
+     "GF(a & XXa) | GF(!a & XX!a)", "FG(a | b) | FG(!a | Xb)", "true", "false", "a & !a"],
+)
+def test_classic_formulas(text):
+    phi = parse(text)
+    rng = np.random.default_rng(len(text))
+    check_agreement(phi, [random_word(rng) for _ in range(200)])
+
+
+def test_paper_example_has_two_jumps():
+    auto = translate(parse("F G (P(S1) < 0.1) | F G (P(S2) > 0.8)"))
+    check_ldba(auto)
+    assert auto.n_states == 3 and len(auto.epsilon_edges) == 2
+    assert len(auto.initial_component) == 1 and len(auto.accepting) == 2
+    q0 = auto.initial
+    assert [e.target for e in auto.edges[q0]] == [q0]  # the initial state waits
+    for _, t in auto.epsilon_edges:  # each jump commits to one of the two G's
+        assert t in auto.accepting and [e.target for e in auto.edges[t]] == [t]
+
+
+def test_state_limit_stops_explosion():
+    phi = parse(" & ".join(f"(F G p{i} | G F q{i})" for i in range(5)))
+    with pytest.raises(TranslationLimitError, match="state limit of 10"):
+        translate(phi, state_limit=10)
+    with pytest.raises(LDBAError, match="positive"):
+        translate(phi, state_limit=0)
+
+
+def test_unreduced_translation_is_also_correct():
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        phi = random_formula(rng, 3)
+        auto = translate(phi, reduce=False)
+        check_ldba(auto)
+        small = translate(phi)
+        assert small.n_states <= auto.n_states
+        for prefix, loop in (random_word(rng) for _ in range(30)):
+            pl = [ldba_letter(x, auto.aps) for x in prefix]
+            ll = [ldba_letter(x, auto.aps) for x in loop]
+            assert auto.accepts(pl, ll) == small.accepts(pl, ll)
