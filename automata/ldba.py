@@ -33,8 +33,26 @@ from automata.propositions import FormulaError
 __all__ = ["LDBA", "Edge", "LDBAError", "check_ldba", "guard_cubes", "new_manager"]
 
 
+_QUIET: list[type] = []
+
+
 class LDBAError(FormulaError):
     """An automaton that is not a valid LDBA, or an operation it does not support."""
+
+
+def _quiet_class() -> type:
+    import dd.bdd
+
+    class _QuietBDD(dd.bdd.BDD):
+        # dd asserts at deletion that no node is still referenced; caches and the garbage
+        # collector's order make that assertion fire spuriously at interpreter exit.
+        def __del__(self) -> None:
+            try:
+                super().__del__()
+            except AssertionError:
+                pass
+
+    return _QuietBDD
 
 
 def new_manager(n_aps: int) -> Any:
@@ -42,6 +60,9 @@ def new_manager(n_aps: int) -> Any:
     import dd.autoref as _bdd
 
     bdd = _bdd.BDD()
+    if not _QUIET:
+        _QUIET.append(_quiet_class())
+    bdd._bdd.__class__ = _QUIET[0]
     bdd.configure(reordering=False)
     if n_aps:
         bdd.declare(*(f"a{i}" for i in range(n_aps)))

@@ -237,6 +237,8 @@ class _Core:
             return True
         if kb == "F" and self.implies(i, b[1]):
             return True
+        if kb == "F" and ka == "X" and self.implies(a[1], j):
+            return True  # X a holds now only if a holds next, which F b covers
         if ka == "G" and self.implies(a[1], j):
             return True
         if ka == kb and ka in ("X", "F", "G"):
@@ -549,12 +551,16 @@ class _Symbolic:
 
 @dataclass(frozen=True)
 class _Acc:
-    """An accepting-component state: safety part, obligations (GF), round-robin index, tracker."""
+    """An accepting-component state: the safety part, the GF obligations, the index of the
+    obligation being waited for and its tracker, and whether a round of all obligations was
+    just completed (the accepting states). Without obligations, the tracker is a one-time
+    co-safety goal (``true`` once met) and the state is accepting when it is met."""
 
     safety: Any
     obligations: tuple[int, ...]
     index: int
     tracker: Any
+    done: bool
 
 
 def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
@@ -598,6 +604,16 @@ class _Builder:
         self.initial_component: set[int] = set()
         self.accepting: set[int] = set()
         self.aps_text: list[str] = []
+        self._mu_cache: dict[tuple[int, frozenset[int]], int] = {}
+        self._inside: dict[int, frozenset[int]] = {}
+
+    def _inside_of(self, x: int) -> frozenset[int]:
+        r = self._inside.get(x)
+        if r is None:
+            core = self.core
+            r = self._inside[x] = frozenset(
+                j for j in core.subformulas([x]) if core.kind(j) in _NU)
+        return r
 
     def _id(self, key: Any, initial: bool) -> tuple[int, bool]:
         i = self.ids.get(key)
@@ -627,9 +643,9 @@ class _Builder:
         co-safety formulas (no jump needed), the initial component otherwise."""
         has_mu, has_nu = self._kinds(u)
         if not has_mu:
-            return _Acc(u, (), 0, self.sym.true)
+            return _Acc(u, (), 0, self.sym.true, True)
         if not has_nu:
-            return _Acc(self.sym.true, (), 0, u)
+            return _Acc(self.sym.true, (), 0, u, u == self.sym.true)
         return ("I", u)
 
     def build(self, root: int) -> int:
@@ -645,7 +661,7 @@ class _Builder:
             key = self.keys[q]
             if isinstance(key, _Acc):
                 succ = self._acc_successors(key)
-                if key.tracker == self.sym.true:
+                if key.done:
                     self.accepting.add(q)
                 for guard, nkey in succ:
                     t, new = self._id(nkey, initial=False)
@@ -672,31 +688,91 @@ class _Builder:
 
     def _acc_successors(self, key: _Acc) -> list[tuple[Any, _Acc]]:
         sym = self.sym
-        safe = sym.successors(key.safety)
-        k = len(key.obligations)
-        if key.tracker == sym.true:
-            if k == 0:
-                trk = [(sym.true, sym.true)]
-                nindex = 0
-            else:
-                nindex = (key.index + 1) % k
-                fresh = sym.normalize(sym.enc(self.core.F(key.obligations[nindex])))
-                trk = sym.successors(fresh)
-        else:
-            nindex = key.index
-            trk = sym.successors(key.tracker)
         out = []
-        for g1, s1 in safe:
+        trackers = self._progress(key.obligations, key.index, key.tracker, sym.true, 0)
+        for g1, s1 in sym.successors(key.safety):
             if s1 == sym.false:
                 continue
-            for g2, s2 in trk:
+            for g2, index, tracker, done in trackers:
                 g = g1 & g2
-                if g == sym.false or s2 == sym.false:
-                    continue
-                out.append((g, _Acc(s1, key.obligations, nindex, s2)))
+                if g != sym.false:
+                    out.append((g, _Acc(s1, key.obligations, index, tracker, done)))
+        return out
+
+    def _fresh(self, c: int) -> Any:
+        return self.sym.normalize(self.sym.enc(self.core.F(c)))
+
+    def _progress(
+        self, obligations: tuple[int, ...], index: int, tracker: Any, guard: Any, depth: int
+    ) -> list[tuple[Any, int, Any, bool]]:
+        """Advance the round-robin tracker by one letter: ``[(guard, index, tracker, done)]``.
+
+        When obligation ``i`` is met, obligation ``i + 1`` starts at the same letter (so
+        several independent obligations can be met by one letter); meeting the last one
+        completes a round: the successor is accepting and waits for obligation 0 again.
+        """
+        sym = self.sym
+        k = len(obligations)
+        out: list[tuple[Any, int, Any, bool]] = []
+        for g, t in sym.successors(tracker):
+            g &= guard
+            if g == sym.false or t == sym.false:
+                continue
+            if t != sym.true:
+                out.append((g, index, t, False))
+            elif k == 0:
+                out.append((g, 0, sym.true, True))
+            elif index == k - 1 or depth >= k:
+                out.append((g, 0, self._fresh(obligations[0]), True))
+            else:
+                nxt = self._fresh(obligations[index + 1])
+                out.extend(self._progress(obligations, index + 1, nxt, g, depth + 1))
         return out
 
     def _jumps(self, u: Any) -> list[_Acc]:
+        """Jump targets of state ``u``: the union of the targets of its disjuncts.
+
+        ``u`` is monotone in its temporal atoms, so it is the disjunction of the positive parts
+        of its BDD paths, and a word satisfies ``u`` iff it satisfies one of them: guesses for
+        each disjunct separately suffice (the Master Theorem applied to the disjunct), and they
+        range over far fewer subformulas.
+        """
+        sym = self.sym
+        cubes = self._cubes(u)
+        if cubes is None:
+            targets = self._cube_jumps(u)
+        else:
+            targets = [t for c in cubes for t in self._cube_jumps(c)]
+        unique: dict[tuple[Any, frozenset[Any]], _Acc] = {}
+        for t in targets:
+            unique.setdefault((t.safety, frozenset(t.obligations)), t)
+        return _undominated(sym, list(unique.values()))
+
+    def _cubes(self, u: Any, limit: int = 64) -> list[Any] | None:
+        """The positive parts of the BDD paths of ``u``, minimal ones only (None: too many)."""
+        bdd, sym = self.bdd, self.sym
+        found: list[tuple[frozenset[str], Any]] = []
+        stack: list[tuple[Any, frozenset[str], Any]] = [(u, frozenset(), sym.true)]
+        while stack:
+            f, lits, cube = stack.pop()
+            if f == sym.false:
+                continue
+            if f == sym.true:
+                found.append((lits, cube))
+                if len(found) > limit:
+                    return None
+                continue
+            var = f.var
+            v = bdd.var(var)
+            hi_cube = cube & v
+            lo_cube = cube if var[0] == "t" else cube & ~v  # drop negated temporal atoms
+            lo_lits = lits if var[0] == "t" else lits | {"!" + var}
+            stack.append((bdd.let({var: False}, f), lo_lits, lo_cube))
+            stack.append((bdd.let({var: True}, f), lits | {var}, hi_cube))
+        minimal = [c for lits, c in found if not any(o < lits for o, _ in found)]
+        return list(dict.fromkeys(minimal))
+
+    def _cube_jumps(self, u: Any) -> list[_Acc]:
         core, sym = self.core, self.sym
         mus, inside = self._guessable(u)
         nus = sorted(set().union(*inside.values())) if inside else []
@@ -709,17 +785,16 @@ class _Builder:
         for rx in range(len(mus) + 1):
             for xs_t in itertools.combinations(mus, rx):
                 xs = frozenset(xs_t)
+                if not _closure_ok(core, xs, frozenset()):
+                    continue
+                memo_nu: dict[int, int] = {}
+                base = sym.compose_atoms(u, lambda j, xs=xs, m=memo_nu: core.nu(j, xs, m))
+                if base == sym.false:
+                    continue  # conjuncts for Y only strengthen it
                 # Only nu-subformulas inside a guessed mu-subformula matter (through [Y]_mu);
                 # leaving others out of Y only weakens the target.
                 ys_cand = sorted(set().union(*(inside[x] for x in xs))) if xs else []
-                for ry in range(len(ys_cand) + 1):
-                    for ys_t in itertools.combinations(ys_cand, ry):
-                        ys = frozenset(ys_t)
-                        if not _closure_ok(core, xs, ys):
-                            continue
-                        t = self._jump_target(u, xs, ys)
-                        if t is not None:
-                            targets.setdefault((t.safety, frozenset(t.obligations)), t)
+                self._guess_y(u, xs, ys_cand, 0, frozenset(), base, memo_nu, targets)
         return _undominated(sym, list(targets.values()))
 
     def _guessable(self, u: Any) -> tuple[list[int], dict[int, set[int]]]:
@@ -741,8 +816,15 @@ class _Builder:
             k = n[0]
             if k in ("and", "or"):
                 todo.extend((a, flag) for a in n[1])
-            elif k in _TEMPORAL:
-                todo.extend((a, flag or k in _NU) for a in n[1:])
+            elif k in ("G", "X", "F"):
+                todo.append((n[1], flag or k == "G"))
+            elif k in ("W", "R"):
+                # The operand that must keep holding (W's left, R's right) is repeated; the
+                # other one releases the operator once and is settled like a top-level one.
+                rep, once = (n[1], n[2]) if k == "W" else (n[2], n[1])
+                todo.extend([(rep, True), (once, flag)])
+            else:  # U, M
+                todo.extend((a, flag) for a in n[1:])
         mus: list[int] = []
         inside: dict[int, set[int]] = {}
         for i in sorted(under_nu):
@@ -754,45 +836,67 @@ class _Builder:
                 inside[i] = nus
         return mus, inside
 
-    def _jump_target(self, u: Any, xs: frozenset[int], ys: frozenset[int]) -> _Acc | None:
+    def _guess_y(
+        self, u: Any, xs: frozenset[int], cand: list[int], k: int, ys: frozenset[int],
+        safety: Any, memo_nu: dict[int, int], targets: dict[tuple[Any, frozenset[Any]], _Acc],
+    ) -> None:
+        """Depth-first over subsets Y of ``cand``: adding to Y only strengthens the safety
+        part, so a branch whose safety part is already false is cut."""
         core, sym = self.core, self.sym
-        memo_nu: dict[int, int] = {}
-        memo_mu: dict[int, int] = {}
-        safety = sym.compose_atoms(u, lambda j: core.nu(j, xs, memo_nu))
-        for y in ys:
-            safety &= sym.enc(core.G(core.nu(y, xs, memo_nu)))
-        safety = sym.normalize(safety)
+        if k == len(cand):
+            if not _closure_ok(core, xs, ys):
+                return
+            t = self._jump_target(xs, ys, sym.normalize(safety))
+            if t is not None:
+                targets.setdefault((t.safety, frozenset(t.obligations)), t)
+            return
+        self._guess_y(u, xs, cand, k + 1, ys, safety, memo_nu, targets)
+        y = cand[k]
+        stronger = safety & sym.enc(core.G(core.nu(y, xs, memo_nu)))
+        if stronger != sym.false:
+            self._guess_y(u, xs, cand, k + 1, ys | {y}, stronger, memo_nu, targets)
+
+    def _jump_target(self, xs: frozenset[int], ys: frozenset[int], safety: Any) -> _Acc | None:
+        core, sym = self.core, self.sym
         if safety == sym.false:
             return None
         obligations = set()
         for x in xs:
-            c = core.mu(x, ys, memo_mu)
+            key = (x, ys & self._inside_of(x))
+            c = self._mu_cache.get(key)
+            if c is None:
+                c = self._mu_cache[key] = core.mu(x, key[1], {})
             if c == FF:
                 return None
             if c != TT:
                 obligations.add(c)
-        # GF c implies GF c' when c implies c': keep only the strongest obligations.
-        encs = {c: sym.enc(c) for c in obligations}
+
+        # GF d implies GF c when d implies F c: keep only the strongest obligations.
+        def stronger(d: int, c: int) -> bool:
+            return core.implies(d, core.F(c))
+
         strongest = tuple(sorted(
             c for c in obligations
-            if not any(d != c and (encs[d] & ~encs[c]) == sym.false
-                       and not ((encs[c] & ~encs[d]) == sym.false and d > c)
+            if not any(d != c and stronger(d, c) and not (stronger(c, d) and d > c)
                        for d in obligations)
         ))
-        tracker = sym.normalize(sym.enc(core.F(strongest[0]))) if strongest else sym.true
-        return _Acc(safety, strongest, 0, tracker)
+        if not strongest:
+            return _Acc(safety, (), 0, sym.true, True)
+        return _Acc(safety, strongest, 0, self._fresh(strongest[0]), False)
 
 
 def _undominated(sym: _Symbolic, targets: list[_Acc]) -> list[_Acc]:
     """Drop jump targets whose language is included in another target's language."""
+    core = sym.core
+
     def implies(a: Any, b: Any) -> bool:
         return bool((a & ~b) == sym.false)
 
     def included(t1: _Acc, t2: _Acc) -> bool:  # L(t1) <= L(t2)
         if not implies(t1.safety, t2.safety):
             return False
-        o1 = [sym.enc(c) for c in t1.obligations]
-        return all(any(implies(c1, sym.enc(c2)) for c1 in o1) for c2 in t2.obligations)
+        return all(any(core.implies(c1, core.F(c2)) for c1 in t1.obligations)
+                   for c2 in t2.obligations)
 
     keep: list[_Acc] = []
     for i, t in enumerate(targets):
@@ -1018,13 +1122,14 @@ def _describe(builder: _Builder, key: Any) -> str:
         return text
     assert isinstance(key, _Acc)
     safety = _state_text(builder, key.safety)
-    if not key.obligations and key.tracker == builder.sym.true:
+    if not key.obligations and key.done:
         return f"{safety} ;"
     if not key.obligations:
         return f"{safety} ; {_state_text(builder, key.tracker)}"
     obl = ", ".join(_core_text(builder.core, c, builder.aps_text) for c in key.obligations)
     trk = _state_text(builder, key.tracker)
-    return f"{safety} ; GF[{obl}] #{key.index}: {trk}"
+    mark = " (round done)" if key.done else ""
+    return f"{safety} ; GF[{obl}] #{key.index}: {trk}{mark}"
 
 
 def _state_text(builder: _Builder, u: Any) -> str:
