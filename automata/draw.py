@@ -57,9 +57,6 @@ FORMATS: dict[str, str] = {
     "tikz": "tex",
 }
 
-#: Formats that need a Graphviz layout (the others are text made in-process).
-_LAID_OUT = frozenset({"svg", "png", "pdf"})
-
 _FONT = "Helvetica,Arial,sans-serif"
 _PNG_DPI = 144
 
@@ -90,11 +87,10 @@ def _guard_tokens(ldba: LDBA, guard: Any) -> list[str]:
     structure of the guard.
     """
     raw = ldba.guard_text(guard, [f"\x00{i}\x00" for i in range(ldba.n_aps)])
-    if raw == "t":
-        return ["true"]
-    if raw == "f":
-        return ["false"]
-    return _TOKEN.findall(raw)
+    tokens = _TOKEN.findall(raw)
+    if not any(_PLACEHOLDER.fullmatch(t) for t in tokens):  # a constant: "t" or "f"
+        return ["false"] if guard == ldba.bdd.false else ["true"]
+    return tokens
 
 
 def _disjuncts(tokens: list[str]) -> list[list[str]]:

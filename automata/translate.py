@@ -1038,6 +1038,44 @@ def _skip_prefix_independent(g: _Graph, bdd: Any) -> _Graph:
     return _trim(g, bdd)
 
 
+def graph_of(ldba: LDBA) -> _Graph:
+    """The mutable graph form of an LDBA, for the reductions."""
+    acc_true = {q for q in range(ldba.n_states) if q not in ldba.initial_component
+                and ldba.state_name(q).startswith("tt ;")}
+    return _Graph(
+        [[(e.guard, e.target) for e in es] for es in ldba.edges],
+        [list(t) for t in ldba.epsilon],
+        set(ldba.accepting), set(ldba.initial_component), ldba.initial,
+        [ldba.state_name(q) for q in range(ldba.n_states)], acc_true,
+    )
+
+
+def reduce_graph(g: _Graph, bdd: Any) -> _Graph:
+    """The language-preserving reductions: trim, merge bisimilar states, skip waiting states."""
+    g = _trim(g, bdd)
+    g = _bisimulation(g, bdd)
+    g = _skip_prefix_independent(g, bdd)
+    return _bisimulation(g, bdd)
+
+
+def ldba_of(g: _Graph, template: LDBA) -> LDBA:
+    """An LDBA from a graph, with the propositions and manager of ``template``."""
+    if not g.edges:
+        return LDBA(template.aps, 0, ((),), ((),), frozenset(), frozenset(), template.bdd,
+                    ("ff",), template.name)
+    return LDBA(
+        aps=template.aps,
+        initial=g.initial,
+        edges=tuple(tuple(Edge(guard, t) for guard, t in es) for es in g.edges),
+        epsilon=tuple(tuple(e) for e in g.eps),
+        accepting=frozenset(g.accepting),
+        initial_component=frozenset(g.initial_component),
+        bdd=template.bdd,
+        state_names=tuple(g.names),
+        name=template.name,
+    )
+
+
 # -- entry point ----------
 
 
@@ -1092,24 +1130,10 @@ def translate(
     g = _Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
                names, free)
     if reduce:
-        g = _trim(g, bdd)
-        g = _bisimulation(g, bdd)
-        g = _skip_prefix_independent(g, bdd)
-        g = _bisimulation(g, bdd)
-    if not g.edges:
-        return LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
+        g = reduce_graph(g, bdd)
+    template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
                     str(phi))
-    return LDBA(
-        aps=tuple(aps),
-        initial=g.initial,
-        edges=tuple(tuple(Edge(guard, t) for guard, t in es) for es in g.edges),
-        epsilon=tuple(tuple(e) for e in g.eps),
-        accepting=frozenset(g.accepting),
-        initial_component=frozenset(g.initial_component),
-        bdd=bdd,
-        state_names=tuple(g.names),
-        name=str(phi),
-    )
+    return ldba_of(g, template)
 
 
 def _ap_text(text: str) -> str:
