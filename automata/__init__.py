@@ -11,7 +11,11 @@ and lark are imported on first use of a name that needs them):
 * labels (:mod:`automata.labels`): :func:`labeler` and :class:`Labeler` (the paper's ``L(b)``);
 * semantics (:mod:`automata.semantics`): :func:`evaluate` on lasso words;
 * transformations (:mod:`automata.transform`): :func:`nnf`, :func:`unroll`, :func:`simplify`,
-  :func:`substitute`.
+  :func:`substitute`;
+* automata: :func:`translate` (iLTL to :class:`LDBA`, :mod:`automata.translate`),
+  :func:`check_ldba`, :func:`to_hoa` / :func:`from_hoa` (:mod:`automata.hoa`),
+  :func:`to_dot` / :func:`to_tikz` / :func:`render` (:mod:`automata.draw`) and
+  :func:`restrict_to_simplex` (:mod:`automata.simplex`).
 """
 
 from __future__ import annotations
@@ -82,9 +86,32 @@ _EXPORTS: dict[str, str] = {
     "unroll": "transform",
     "simplify": "transform",
     "substitute": "transform",
+    # automata
+    "LDBA": "ldba",
+    "LDBAError": "ldba",
+    "check_ldba": "ldba",
+    "translate": "translate",
+    "TranslationLimitError": "translate",
+    "to_hoa": "hoa",
+    "from_hoa": "hoa",
+    "to_dot": "draw",
+    "to_tikz": "draw",
+    "render": "draw",
+    "restrict_to_simplex": "simplex",
 }
 
 __all__ = [
+    "LDBA",
+    "LDBAError",
+    "TranslationLimitError",
+    "check_ldba",
+    "from_hoa",
+    "render",
+    "restrict_to_simplex",
+    "to_dot",
+    "to_hoa",
+    "to_tikz",
+    "translate",
     "And",
     "Const",
     "Equiv",

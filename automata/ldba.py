@@ -214,6 +214,52 @@ class LDBA:
 
     # -- output --------------------------------------------------------------------------------
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready description: propositions, states, edges with guard texts, jumps."""
+        from automata.syntax import to_text
+
+        aps = [to_text(a) for a in self.aps]
+        names = [a if a.isidentifier() else f"({a})" for a in aps]
+        return {
+            "aps": aps,
+            "states": self.n_states,
+            "initial": self.initial,
+            "accepting": sorted(self.accepting),
+            "initial_component": sorted(self.initial_component),
+            "deterministic": self.is_deterministic,
+            "state_names": [self.state_name(q) for q in range(self.n_states)],
+            "edges": [
+                {"from": q, "to": e.target, "guard": self.guard_text(e.guard, names),
+                 "cubes": [[m, v] for m, v in guard_cubes(self.bdd, e.guard, self.n_aps)]}
+                for q in range(self.n_states) for e in self.edges[q]
+            ],
+            "epsilon": [{"from": q, "to": t, "label": f"eps{k + 1}"}
+                        for k, (q, t) in enumerate(self.epsilon_edges)],
+        }
+
+    def to_text(self) -> str:
+        """A readable listing of states and edges (what ``iltl translate --format text`` shows)."""
+        from automata.syntax import to_text
+
+        aps = [to_text(a) for a in self.aps]
+        names = [a if a.isidentifier() else f"({a})" for a in aps]
+        lines = [f"LDBA for {self.name}" if self.name else "LDBA", repr(self)]
+        lines += [f"  AP {i}: {a}" for i, a in enumerate(aps)]
+        eps_label = {qt: k + 1 for k, qt in enumerate(self.epsilon_edges)}
+        for q in range(self.n_states):
+            tags = []
+            if q == self.initial:
+                tags.append("initial")
+            tags.append("Q_I" if q in self.initial_component else "Q_A")
+            if q in self.accepting:
+                tags.append("accepting")
+            lines.append(f"state {q} [{', '.join(tags)}]  {self.state_name(q)}")
+            for e in self.edges[q]:
+                lines.append(f"    [{self.guard_text(e.guard, names)}] -> {e.target}")
+            for t in self.epsilon[q]:
+                lines.append(f"    [eps{eps_label[(q, t)]}] -> {t}")
+        return "\n".join(lines)
+
     def to_hoa(self) -> str:
         from automata.hoa import to_hoa
 

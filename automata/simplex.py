@@ -10,7 +10,8 @@ mentions): a cube that is possible stays whole, even if some of its letters are 
 through propositions it does not mention.
 
 Exactness: a cube whose relations are all linear in ``b`` (sums ``P(S)``, entries ``b[s]``,
-constants) is decided by a linear program, exactly up to its tolerance (HiGHS through :func:`scipy.optimize.linprog`):
+constants) is decided by a linear program, exactly up to its tolerance (HiGHS through
+:func:`scipy.optimize.linprog`):
 maximise the slack ``t`` of the strict inequalities subject to the non-strict ones and
 ``b >= 0, sum(b) = 1``; the cube is impossible when the LP is infeasible or the best slack is
 below ``-tol``. A cube with a nonlinear relation (products, ``exp``, ``entropy(b)``, ...) or a
@@ -85,7 +86,8 @@ def _cube_possible(
     from scipy.optimize import linprog
 
     mask, value = cube
-    strict_rows, loose_rows = [], []
+    strict_rows: list[tuple[np.ndarray, float]] = []
+    loose_rows: list[tuple[np.ndarray, float]] = []
     for i, form in enumerate(forms):
         if not (mask >> i & 1) or form is None:
             continue

@@ -530,9 +530,18 @@ class _Symbolic:
                     if i == j:
                         continue
                     # Only monotone substitutions: the jumps' [X]_nu and [Y]_mu need every
-                    # temporal atom to occur positively (negation normal form).
+                    # temporal atom to occur positively (negation normal form). Either
+                    # i := i & j (simplifies i | j to j) or j := j | i (i & j to i); keep the
+                    # one with the smaller support.
                     if core.implies(i, j):
-                        f = self.bdd.let({vi: self.bdd.var(vi) & self.bdd.var(vj)}, f)
+                        xi, xj = self.bdd.var(vi), self.bdd.var(vj)
+                        fa = self.bdd.let({vi: xi & xj}, f)
+                        if vj[0] == "t":
+                            fb = self.bdd.let({vj: xj | xi}, f)
+                            if (len(self.bdd.support(fb)), fb.dag_size) < (
+                                    len(self.bdd.support(fa)), fa.dag_size):
+                                fa = fb
+                        f = fa
         self._norm[u] = f
         self._norm[f] = f
         return f
@@ -782,19 +791,7 @@ class _Builder:
                 f"{MAX_GUESS_FORMULAS} make too many jump guesses"
             )
         targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
-        for rx in range(len(mus) + 1):
-            for xs_t in itertools.combinations(mus, rx):
-                xs = frozenset(xs_t)
-                if not _closure_ok(core, xs, frozenset()):
-                    continue
-                memo_nu: dict[int, int] = {}
-                base = sym.compose_atoms(u, lambda j, xs=xs, m=memo_nu: core.nu(j, xs, m))
-                if base == sym.false:
-                    continue  # conjuncts for Y only strengthen it
-                # Only nu-subformulas inside a guessed mu-subformula matter (through [Y]_mu);
-                # leaving others out of Y only weakens the target.
-                ys_cand = sorted(set().union(*(inside[x] for x in xs))) if xs else []
-                self._guess_y(u, xs, ys_cand, 0, frozenset(), base, memo_nu, targets)
+        self._guess_x(u, mus, inside, 0, frozenset(), targets)
         return _undominated(sym, list(targets.values()))
 
     def _guessable(self, u: Any) -> tuple[list[int], dict[int, set[int]]]:
@@ -835,6 +832,29 @@ class _Builder:
                 mus.append(i)
                 inside[i] = nus
         return mus, inside
+
+    def _guess_x(
+        self, u: Any, mus: list[int], inside: dict[int, set[int]], k: int, xs: frozenset[int],
+        targets: dict[tuple[Any, frozenset[Any]], _Acc],
+    ) -> None:
+        """Depth-first over subsets X of ``mus``. ``psi[X]_nu`` only grows with ``X``, so a
+        branch is cut when it is false even with every undecided subformula put in X."""
+        core, sym = self.core, self.sym
+        optimistic = xs | frozenset(mus[k:])
+        memo_nu: dict[int, int] = {}
+        base = sym.compose_atoms(u, lambda j: core.nu(j, optimistic, memo_nu))
+        if base == sym.false:
+            return
+        if k < len(mus):
+            self._guess_x(u, mus, inside, k + 1, xs | {mus[k]}, targets)
+            self._guess_x(u, mus, inside, k + 1, xs, targets)
+            return
+        if not _closure_ok(core, xs, frozenset()):
+            return
+        # Only nu-subformulas inside a guessed mu-subformula matter (through [Y]_mu);
+        # leaving others out of Y only weakens the target.
+        ys_cand = sorted(set().union(*(inside[x] for x in xs))) if xs else []
+        self._guess_y(u, xs, ys_cand, 0, frozenset(), base, memo_nu, targets)
 
     def _guess_y(
         self, u: Any, xs: frozenset[int], cand: list[int], k: int, ys: frozenset[int],

@@ -110,3 +110,82 @@ def test_domain_output_is_written_whole(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["tag.pomdp"]
     res = _run("domain", "tiger", "-o", str(tmp_path / "missing-dir" / "x.pomdp"))
     assert res.returncode == 2 and "missing-dir" in res.stderr
+
+
+# -- translate and render -----------------------------------------------------------------------
+
+PAPER = "F G (P(S1) < 0.1) | F G (P(S2) > 0.8)"
+
+
+def test_translate_prints_hoa_by_default(capsys):
+    assert main(["translate", PAPER]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("HOA: v1") and 'AP: 2 "P(S1) < 0.1" "P(S2) > 0.8"' in out
+
+
+@pytest.mark.parametrize("fmt", ["dot", "json", "text", "tikz", "svg"])
+def test_translate_formats(fmt, capsys):
+    assert main(["translate", "G(a -> F b)", "--format", fmt]) == 0
+    out = capsys.readouterr().out
+    if fmt == "json":
+        data = json.loads(out)
+        assert data["aps"] == ["a", "b"] and data["states"] >= 1
+    else:
+        assert {"dot": "digraph", "text": "LDBA for", "tikz": "tikzpicture",
+                "svg": "<svg"}[fmt] in out
+
+
+def test_translate_and_render_files(tmp_path, capsys):
+    hoa = tmp_path / "paper.hoa"
+    assert main(["translate", PAPER, "-o", str(hoa)]) == 0
+    png = tmp_path / "paper.png"
+    assert main(["render", str(hoa), "-o", str(png)]) == 0
+    assert png.read_bytes().startswith(b"\x89PNG")
+    pdf = tmp_path / "f.pdf"
+    assert main(["render", "G(safe -> F goal)", "--ap", "safe=P(h) < 0.1",
+                 "--ap", "goal=P(g) > 0.9", "-o", str(pdf)]) == 0
+    assert pdf.read_bytes().startswith(b"%PDF")
+
+
+def test_translate_ap_definitions_and_simplex(capsys):
+    args = ["translate", "G F hi & G (lo | safe)", "--ap", "hi=P(goal) > 0.8",
+            "--ap", "lo=P(goal) < 0.1", "--ap", "safe=P(hazard) < 0.5", "--format", "json"]
+    assert main(args) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert main([*args, "--model", "gridworld", "--simplex"]) == 0
+    captured = capsys.readouterr()
+    pruned = json.loads(captured.out)
+    assert "simplex: removed" in captured.err
+    cubes = lambda d: sum(len(e["cubes"]) for e in d["edges"])  # noqa: E731
+    assert cubes(pruned) < cubes(plain)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["translate", "G (a U"], "formula:1:7: unexpected end of formula"),
+        (["translate", "__import__('os').system('true')"], "formula:1:"),
+        (["translate", "G a", "--ap", "b=P(x) < 1"], "no proposition 'b'"),
+        (["translate", "G a", "--ap", "a=P(x) <"], "--ap a:1:"),
+        (["translate", "G a", "--ap", "nonsense"], "expected NAME=RELATION"),
+        (["translate", "G a", "--simplex"], "needs --model"),
+        (["translate", "G a", "--format", "png"], "binary"),
+        (["translate", "G (P(nowhere) < 0.1)", "--model", "tiger", "--simplex"],
+         "unknown state or region 'nowhere'"),
+        (["translate", " & ".join(f"(F G p{i} | G F q{i})" for i in range(4)),
+          "--state-limit", "5"], "state limit of 5"),
+    ],
+)
+def test_translate_bad_input(args, needle):
+    res = _run(*args)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("iltl: error: ") and needle in lines[0]
+
+
+def test_render_bad_hoa_file(tmp_path):
+    bad = tmp_path / "bad.hoa"
+    bad.write_text("HOA: v1\nStates: 1\nAcceptance: 2 Inf(0)&Fin(1)\n--BODY--\n--END--\n")
+    res = _run("render", str(bad), "-o", str(tmp_path / "x.svg"))
+    assert res.returncode == 2 and str(bad) in res.stderr
+    assert not (tmp_path / "x.svg").exists()

@@ -46,6 +46,13 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _ap_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--ap", action="append", default=[], metavar="NAME=RELATION",
+        help="define the abstract proposition NAME as a relation, e.g. safe='P(hazard) < 0.1'",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="iltl",
@@ -81,6 +88,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=_cmd_simulate)
+
+    formats = ["hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text"]
+    p = sub.add_parser(
+        "translate",
+        help="translate an iLTL formula to an LDBA (HOA on standard output by default)",
+        description="Translate an iLTL formula to a limit-deterministic Büchi automaton.",
+    )
+    p.add_argument("formula", metavar="FORMULA", help="e.g. 'F G (P(hazard) < 0.1)'")
+    p.add_argument("--format", choices=formats, default=None,
+                   help="output format (default: from the -o suffix, else hoa)")
+    p.add_argument("-o", "--output", type=Path, help="write here instead of standard output")
+    _ap_args(p)
+    p.add_argument("--model", help="a model (file or built-in domain) for --simplex")
+    p.add_argument("--simplex", action="store_true",
+                   help="drop letters no belief of --model can produce (linear relations: LP)")
+    p.add_argument("--state-limit", type=int, default=None,
+                   help="stop with an error beyond this many states (default 20000)")
+    _common(p)
+    p.set_defaults(run=_cmd_translate)
+
+    p = sub.add_parser("render", help="draw an automaton (from a formula or a .hoa file)")
+    p.add_argument("source", metavar="FORMULA|FILE.hoa")
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   help="the picture: .svg, .png, .pdf, .dot or .tex (TikZ)")
+    _ap_args(p)
+    p.add_argument("--timeout", type=float, default=10.0, help="layout time limit in seconds")
+    _common(p)
+    p.set_defaults(run=_cmd_render)
 
     p = sub.add_parser("domain", help="write a built-in domain as a .pomdp file")
     p.add_argument(
@@ -219,6 +254,105 @@ def _print_trajectory(model: POMDP, traj: Any) -> None:
             f"{model.observations[traj.observations[t]]:<14} {traj.rewards[t]:>8.3g}  "
             f"{model.states[top]} ({b[top]:.3f})"
         )
+
+
+def parse_formula(text: str, aps: Sequence[str] = (), where: str = "formula") -> Any:
+    """Parse a formula and apply ``--ap NAME=RELATION`` definitions; one-line errors."""
+    from automata import substitute
+    from automata.formula import Prop, atoms
+    from automata.syntax import FormulaSyntaxError, parse
+    from toolkit.errors import IltlError
+
+    def _parse(t: str, label: str) -> Any:
+        try:
+            return parse(t)
+        except FormulaSyntaxError as e:
+            raise IltlError(f"{label}:{e.line}:{e.column}: {e.reason}") from None
+
+    phi = _parse(text, where)
+    mapping: dict[str, Any] = {}
+    names = {a.name for a in atoms(phi) if isinstance(a, Prop)}
+    for spec in aps:
+        name, eq, rel = spec.partition("=")
+        name = name.strip()
+        if not eq or not name:
+            raise IltlError(f"--ap {spec!r}: expected NAME=RELATION")
+        if name not in names:
+            known = ", ".join(sorted(names)) or "none"
+            raise IltlError(f"--ap {name}: the formula has no proposition {name!r} "
+                            f"(its abstract propositions: {known})")
+        mapping[name] = _parse(rel, f"--ap {name}")
+    return substitute(phi, mapping) if mapping else phi
+
+
+def _automaton(args: argparse.Namespace, source: str) -> Any:
+    from automata.translate import DEFAULT_STATE_LIMIT, translate
+
+    path = Path(source)
+    if path.suffix.lower() == ".hoa" and path.exists():
+        from automata.hoa import from_hoa
+
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            from toolkit.errors import IltlError
+
+            raise IltlError(f"{path}: cannot read: {e.strerror}") from None
+        return from_hoa(text, file=str(path))
+    phi = parse_formula(source, args.ap)
+    limit = getattr(args, "state_limit", None) or DEFAULT_STATE_LIMIT
+    return translate(phi, state_limit=limit)
+
+
+def _cmd_translate(args: argparse.Namespace) -> int:
+    from toolkit.errors import IltlError
+    from toolkit.fileio import atomic_write_bytes
+
+    auto = _automaton(args, args.formula)
+    if args.simplex:
+        if not args.model:
+            raise IltlError("--simplex needs --model MODEL (the simplex is over its states)")
+        from automata.simplex import restrict_to_simplex
+
+        auto, report = restrict_to_simplex(auto, load_model(args.model))
+        print(f"simplex: removed {report.cubes_removed} of {report.cubes_checked} letter "
+              f"cubes, {report.edges_removed} edges; {report.states_before} -> "
+              f"{report.states_after} states", file=sys.stderr)
+    fmt = args.format
+    if fmt is None:
+        suffix = args.output.suffix.lower().lstrip(".") if args.output else ""
+        fmt = {"tex": "tikz", "gv": "dot", "txt": "text"}.get(suffix, suffix) or "hoa"
+        if fmt not in ("hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text"):
+            raise IltlError(f"{args.output}: unknown output suffix; pass --format")
+    if fmt in ("svg", "png", "pdf"):
+        from automata.draw import render_bytes
+
+        data = render_bytes(auto, fmt)
+        if fmt != "svg" and args.output is None:
+            raise IltlError(f"--format {fmt} is binary: pass -o FILE")
+    else:
+        text = {
+            "hoa": auto.to_hoa,
+            "dot": auto.to_dot,
+            "tikz": auto.to_tikz,
+            "json": lambda: json.dumps(auto.to_dict(), indent=1),
+            "text": auto.to_text,
+        }[fmt]()
+        data = (text.rstrip("\n") + "\n").encode("utf-8")
+    if args.output is None:
+        sys.stdout.write(data.decode("utf-8"))
+    else:
+        atomic_write_bytes(args.output, data)
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from automata.draw import render
+
+    auto = _automaton(args, args.source)
+    render(auto, args.output, timeout=args.timeout)
+    print(f"wrote {args.output} ({auto.n_states} states)")
+    return 0
 
 
 def _cmd_domain(args: argparse.Namespace) -> int:
