@@ -25,7 +25,6 @@ jump leads to a prefix-independent target is replaced by that target.
 
 from __future__ import annotations
 
-import itertools
 import sys
 from collections import deque
 from collections.abc import Iterable, Sequence
@@ -782,7 +781,7 @@ class _Builder:
         return list(dict.fromkeys(minimal))
 
     def _cube_jumps(self, u: Any) -> list[_Acc]:
-        core, sym = self.core, self.sym
+        sym = self.sym
         mus, inside = self._guessable(u)
         nus = sorted(set().union(*inside.values())) if inside else []
         if len(mus) + len(nus) > MAX_GUESS_FORMULAS:

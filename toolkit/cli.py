@@ -270,7 +270,7 @@ def parse_formula(text: str, aps: Sequence[str] = (), where: str = "formula") ->
             raise IltlError(f"{label}:{e.line}:{e.column}: {e.reason}") from None
 
     phi = _parse(text, where)
-    mapping: dict[str, Any] = {}
+    mapping: dict[Any, object] = {}
     names = {a.name for a in atoms(phi) if isinstance(a, Prop)}
     for spec in aps:
         name, eq, rel = spec.partition("=")
