@@ -12,7 +12,7 @@ and lark are imported on first use of a name that needs them):
 * semantics (:mod:`automata.semantics`): :func:`evaluate` on lasso words;
 * transformations (:mod:`automata.transform`): :func:`nnf`, :func:`unroll`, :func:`simplify`,
   :func:`substitute`;
-* automata: :func:`translate` (iLTL to :class:`LDBA`, :mod:`automata.translate`),
+* automata: :func:`translate` (iLTL to :class:`LDBA`, :mod:`automata.translator`),
   :func:`check_ldba`, :func:`to_hoa` / :func:`from_hoa` (:mod:`automata.hoa`),
   :func:`to_dot` / :func:`to_tikz` / :func:`render` (:mod:`automata.draw`) and
   :func:`restrict_to_simplex` (:mod:`automata.simplex`).
@@ -90,8 +90,8 @@ _EXPORTS: dict[str, str] = {
     "LDBA": "ldba",
     "LDBAError": "ldba",
     "check_ldba": "ldba",
-    "translate": "translate",
-    "TranslationLimitError": "translate",
+    "translate": "translator",
+    "TranslationLimitError": "translator",
     "to_hoa": "hoa",
     "from_hoa": "hoa",
     "to_dot": "draw",

@@ -128,7 +128,7 @@ def restrict_to_simplex(
     ldba: LDBA, model: POMDP, *, tol: float = 1e-9
 ) -> tuple[LDBA, SimplexReport]:
     """``ldba`` without the letters no belief of ``model`` can produce (see module doc)."""
-    from automata.translate import graph_of, ldba_of, reduce_graph
+    from automata.translator import graph_of, ldba_of, reduce_graph
 
     forms = _linear_forms(ldba, model)
     n = model.n_states

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from automata.ldba import check_ldba
 from automata.syntax import parse
-from automata.translate import TranslationLimitError, translate
+from automata.translator import TranslationLimitError, translate
 
 SIZES = Path(__file__).resolve().parents[1].parent / "shared" / "automata-sizes"
 

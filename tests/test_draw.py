@@ -12,7 +12,7 @@ import pytest
 from automata import draw
 from automata.ldba import LDBA, Edge, LDBAError, check_ldba, new_manager
 from automata.syntax import parse
-from automata.translate import translate
+from automata.translator import translate
 
 PAPER = "F G (P(S1) < 0.1) | F G (P(S2) > 0.8)"
 SPECIAL = 'G(P("my #1 & {x}_%") >= 0.5 -> F b)'

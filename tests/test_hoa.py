@@ -16,7 +16,7 @@ from automata.hoa import from_hoa, to_hoa
 from automata.ldba import LDBA, LDBAError, check_ldba, new_manager
 from automata.semantics import evaluate
 from automata.syntax import parse, to_text
-from automata.translate import TranslationLimitError, translate
+from automata.translator import TranslationLimitError, translate
 from toolkit.errors import ParseError
 
 NAMES = "abc"

@@ -9,7 +9,7 @@ from automata.labels import labeler
 from automata.ldba import check_ldba, guard_cubes
 from automata.simplex import restrict_to_simplex
 from automata.syntax import parse
-from automata.translate import translate
+from automata.translator import translate
 from toolkit.domains import gridworld
 
 

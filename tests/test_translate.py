@@ -11,7 +11,7 @@ from automata import formula as fm
 from automata.ldba import LDBAError, check_ldba
 from automata.semantics import evaluate
 from automata.syntax import parse
-from automata.translate import TranslationLimitError, translate
+from automata.translator import TranslationLimitError, translate
 
 PROPS = [fm.prop(n) for n in "abc"]
 

@@ -286,7 +286,7 @@ def parse_formula(text: str, aps: Sequence[str] = (), where: str = "formula") ->
 
 
 def _automaton(args: argparse.Namespace, source: str) -> Any:
-    from automata.translate import DEFAULT_STATE_LIMIT, translate
+    from automata.translator import DEFAULT_STATE_LIMIT, translate
 
     path = Path(source)
     if path.suffix.lower() == ".hoa" and path.exists():
