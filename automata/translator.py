@@ -25,6 +25,7 @@ jump leads to a prefix-independent target is replaced by that target.
 
 from __future__ import annotations
 
+import itertools
 import sys
 from collections import deque
 from collections.abc import Iterable, Sequence
@@ -274,6 +275,44 @@ class _Core:
             elif n[0] in _TEMPORAL:
                 todo.extend(n[1:])
         return seen
+
+    def gsub(self, i: int, gs: frozenset[int], memo: dict[int, int]) -> int:
+        """``i`` with each G-formula replaced by true (if in ``gs``) or false, after writing
+        ``a W b`` as ``(a U b) | G a`` and ``a R b`` as ``(a M b) | G b``: a co-safety formula."""
+        if i in memo:
+            return memo[i]
+        n = self.nodes[i]
+        k = n[0]
+        if k in ("tt", "ff", "lit"):
+            r = i
+        elif k in ("and", "or"):
+            parts = [self.gsub(a, gs, memo) for a in n[1]]
+            r = self.conj(parts) if k == "and" else self.disj(parts)
+        elif k == "G":
+            r = TT if i in gs else FF
+        elif k in ("W", "R"):
+            a, b = self.gsub(n[1], gs, memo), self.gsub(n[2], gs, memo)
+            g = self.G(n[1] if k == "W" else n[2])
+            always = g if g in (TT, FF) else (TT if g in gs else FF)
+            r = self.disj([self.U(a, b) if k == "W" else self.M(a, b), always])
+        else:
+            r = self.make(k, [self.gsub(a, gs, memo) for a in n[1:]])
+        memo[i] = r
+        return r
+
+    def g_candidates(self, roots: Iterable[int]) -> list[int]:
+        """The G-formulas a breakpoint jump may guess: G's, and ``G a`` of ``a W b`` and
+        ``G b`` of ``a R b``."""
+        out: set[int] = set()
+        for i in self.subformulas(roots):
+            n = self.nodes[i]
+            if n[0] == "G":
+                out.add(i)
+            elif n[0] in ("W", "R"):
+                g = self.G(n[1] if n[0] == "W" else n[2])
+                if g not in (TT, FF):
+                    out.add(g)
+        return sorted(out)
 
     # [X]_nu and [Y]_mu of the Master Theorem, memoised per set.
     def nu(self, i: int, xs: frozenset[int], memo: dict[int, int]) -> int:
@@ -571,6 +610,18 @@ class _Acc:
     done: bool
 
 
+@dataclass(frozen=True)
+class _BP:
+    """An accepting-component state of a breakpoint jump (SEJK16 style): every step adds the
+    co-safety obligation ``step``; ``cur`` are the obligations of the current round, ``nxt``
+    those collected since it began. A round ends (accepting) when ``cur`` is met."""
+
+    step: Any
+    cur: Any
+    nxt: Any
+    done: bool
+
+
 def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
     """Properties that the canonical guess (what really holds infinitely often / almost
     always) always has; guesses without them are never needed."""
@@ -600,7 +651,8 @@ def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
 
 
 class _Builder:
-    def __init__(self, sym: _Symbolic, state_limit: int) -> None:
+    def __init__(self, sym: _Symbolic, state_limit: int, mode: str = "master") -> None:
+        self.mode = mode
         self.sym = sym
         self.core = sym.core
         self.bdd = sym.bdd
@@ -613,6 +665,8 @@ class _Builder:
         self.accepting: set[int] = set()
         self.aps_text: list[str] = []
         self._mu_cache: dict[tuple[int, frozenset[int]], int] = {}
+        self._jump_cache: dict[Any, list[Any]] = {}
+        self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
 
     def _inside_of(self, x: int) -> frozenset[int]:
@@ -654,21 +708,44 @@ class _Builder:
             return _Acc(u, (), 0, self.sym.true, True)
         if not has_nu:
             return _Acc(self.sym.true, (), 0, u, u == self.sym.true)
+        # A jump target that accepts exactly what u does can stand in for u: no waiting.
+        for j in self._jumps_of(u):
+            if self._language_formula(j) == u:
+                return j
         return ("I", u)
+
+    def _jumps_of(self, u: Any) -> list[Any]:
+        r = self._jump_cache.get(u)
+        if r is None:
+            r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
+            self._jump_cache[u] = r
+        return r
+
+    def _language_formula(self, key: Any) -> Any:
+        """A state formula (BDD) for the language of a fresh jump target."""
+        core, sym = self.core, self.sym
+        if isinstance(key, _BP):
+            return sym.normalize(key.cur & sym.enc(core.G(self._step_ids[key])))
+        f = key.safety
+        for c in key.obligations:
+            f &= sym.enc(core.G(core.F(c)))
+        return sym.normalize(f)
 
     def build(self, root: int) -> int:
         u0 = self.sym.normalize(self.sym.enc(root))
         if u0 == self.sym.false:
             return -1
         start, _ = self._id(self._state_key(u0), initial=True)
-        if isinstance(self.keys[start], _Acc):
+        if isinstance(self.keys[start], _Acc | _BP):
             self.initial_component.discard(start)
         queue = deque([start])
         while queue:
             q = queue.popleft()
             key = self.keys[q]
-            if isinstance(key, _Acc):
-                succ = self._acc_successors(key)
+            if isinstance(key, _Acc | _BP):
+                succ: list[tuple[Any, Any]] = (
+                    self._bp_successors(key) if isinstance(key, _BP)
+                    else self._acc_successors(key))
                 if key.done:
                     self.accepting.add(q)
                 for guard, nkey in succ:
@@ -682,17 +759,74 @@ class _Builder:
                     if v == self.sym.false:
                         continue
                     nkey = self._state_key(v)
-                    t, new = self._id(nkey, initial=not isinstance(nkey, _Acc))
+                    t, new = self._id(nkey, initial=not isinstance(nkey, _Acc | _BP))
                     self.edges[q].append((guard, t))
                     if new:
                         queue.append(t)
-                for jkey in self._jumps(u):
+                for jkey in self._jumps_of(u):
                     t, new = self._id(jkey, initial=False)
                     if t not in self.eps[q]:
                         self.eps[q].append(t)
                     if new:
                         queue.append(t)
         return start
+
+    def _bp_successors(self, key: _BP) -> list[tuple[Any, _BP]]:
+        sym = self.sym
+        out = []
+        nxt_succ = sym.successors(sym.normalize(key.nxt & key.step))
+        for g1, c1 in sym.successors(key.cur):
+            if c1 == sym.false:
+                continue
+            for g2, n1 in nxt_succ:
+                g = g1 & g2
+                if g == sym.false or n1 == sym.false:
+                    continue
+                if c1 == sym.true:  # the round is over: the collected obligations are next
+                    out.append((g, _BP(key.step, n1, sym.true, True)))
+                else:
+                    out.append((g, _BP(key.step, c1, n1, False)))
+        return out
+
+    def _bp_jumps(self, u: Any) -> list[Any]:
+        """Breakpoint jumps: guess the set of G-subformulas that hold from now on."""
+        core, sym = self.core, self.sym
+        cubes = self._cubes(u) or [u]
+        found: dict[tuple[Any, Any], _BP] = {}
+        for c in cubes:
+            gammas = core.g_candidates(sym.temporal_support(c))
+            if len(gammas) > MAX_GUESS_FORMULAS:
+                raise TranslationLimitError(
+                    f"a state has {len(gammas)} G-subformulas to guess; more than "
+                    f"{MAX_GUESS_FORMULAS} make too many jump guesses"
+                )
+            for r in range(len(gammas) + 1):
+                for combo in itertools.combinations(gammas, r):
+                    gs = frozenset(combo)
+                    memo: dict[int, int] = {}
+                    main = sym.normalize(sym.compose_atoms(
+                        c, lambda j, gs=gs, memo=memo: core.gsub(j, gs, memo)))
+                    if main == sym.false:
+                        continue
+                    step_id = core.conj(core.gsub(core.nodes[g][1], gs, memo) for g in gs)
+                    step = sym.normalize(sym.enc(step_id))
+                    if step == sym.false:
+                        continue
+                    key = _BP(step, main, sym.true, False)
+                    self._step_ids.setdefault(key, step_id)
+                    found.setdefault((step, main), key)
+        targets = list(found.values())
+
+        def implies(a: Any, b: Any) -> bool:
+            return bool((a & ~b) == sym.false)
+
+        keep = []
+        for i, t in enumerate(targets):
+            if not any(j != i and implies(t.cur, o.cur) and implies(t.step, o.step)
+                       and not (implies(o.cur, t.cur) and implies(o.step, t.step) and j > i)
+                       for j, o in enumerate(targets)):
+                keep.append(t)
+        return keep
 
     def _acc_successors(self, key: _Acc) -> list[tuple[Any, _Acc]]:
         sym = self.sym
@@ -1103,6 +1237,7 @@ def translate(
     *,
     state_limit: int = DEFAULT_STATE_LIMIT,
     reduce: bool = True,
+    construction: str = "auto",
 ) -> LDBA:
     """An LDBA accepting exactly the words (label sequences) that satisfy ``phi``.
 
@@ -1111,6 +1246,10 @@ def translate(
     of ``phi`` in order of first appearance, and letter bit ``i`` is the truth of ``aps[i]``.
     A :class:`TranslationLimitError` stops translations that would exceed ``state_limit``
     states. ``reduce=False`` skips the language-preserving reductions (for testing).
+
+    ``construction`` picks the accepting component: ``"master"`` (Master-Theorem jumps with
+    GF obligations), ``"breakpoint"`` (SEJK16-style jumps guessing the G-subformulas, with a
+    breakpoint monitor), or ``"auto"`` (both, keep the smaller automaton).
     """
     from automata.formula import Formula, atoms
     from automata.transform import unroll
@@ -1123,6 +1262,23 @@ def translate(
         raise LDBAError(f"translate expects a formula or formula text, got {type(phi).__name__}")
     if state_limit < 1:
         raise LDBAError(f"state_limit must be positive, got {state_limit}")
+    if construction not in ("auto", "master", "breakpoint"):
+        raise LDBAError(f"construction must be auto, master or breakpoint, not {construction!r}")
+    if construction == "auto":
+        best: LDBA | None = None
+        error: TranslationLimitError | None = None
+        for mode in ("master", "breakpoint"):
+            try:
+                a = translate(phi, state_limit=state_limit, reduce=reduce, construction=mode)
+            except TranslationLimitError as e:
+                error = error or e
+                continue
+            if best is None or a.n_states < best.n_states:
+                best = a
+        if best is None:
+            assert error is not None
+            raise error
+        return best
     flat = unroll(phi)
     core = _Core()
     aps: list[Any] = list(atoms(phi))
@@ -1132,7 +1288,7 @@ def translate(
     try:
         root = _to_core(flat, core, aps, ap_ids)
         sym = _Symbolic(core, len(aps))
-        builder = _Builder(sym, state_limit)
+        builder = _Builder(sym, state_limit, construction)
         start = builder.build(root)
     finally:
         sys.setrecursionlimit(old_limit)
@@ -1145,7 +1301,7 @@ def translate(
     builder.aps_text = [_ap_text(to_text(a)) for a in aps]
     names = [_describe(builder, k) for k in builder.keys]
     free = {q for q, k in enumerate(builder.keys)
-            if isinstance(k, _Acc) and k.safety == sym.true}
+            if isinstance(k, _Acc) and k.safety == sym.true}  # GF-only: prefix independent
     g = _Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
                names, free)
     if reduce:
@@ -1160,6 +1316,10 @@ def _ap_text(text: str) -> str:
 
 
 def _describe(builder: _Builder, key: Any) -> str:
+    if isinstance(key, _BP):
+        mark = " (round done)" if key.done else ""
+        return (f"every step: {_state_text(builder, key.step)} ; round: "
+                f"{_state_text(builder, key.cur)} ; next: {_state_text(builder, key.nxt)}{mark}")
     text = _state_text(builder, key[1]) if not isinstance(key, _Acc) else None
     if text is not None:
         return text

@@ -61,8 +61,10 @@ def ldba_letter(x: int, aps: tuple[fm.Formula, ...]) -> int:
     return sum(1 << i for i, p in enumerate(aps) if x >> PROPS.index(p) & 1)
 
 
-def check_agreement(phi: fm.Formula, words: list[tuple[list[int], list[int]]]) -> int:
-    auto = translate(phi)
+def check_agreement(
+    phi: fm.Formula, words: list[tuple[list[int], list[int]]], construction: str = "auto"
+) -> int:
+    auto = translate(phi, construction=construction)
     check_ldba(auto)
     for prefix, loop in words:
         expected = evaluate(phi, letter_sets(prefix, auto.aps), letter_sets(loop, auto.aps))
@@ -81,12 +83,14 @@ def test_twenty_thousand_formula_word_pairs():
     assert checked >= 20_000
 
 
-@settings(max_examples=150, deadline=None)
+@pytest.mark.parametrize("construction", ["master", "breakpoint"])
+@settings(max_examples=120, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), depth=st.integers(1, 5))
-def test_translation_matches_evaluator_property(seed, depth):
+def test_translation_matches_evaluator_property(construction, seed, depth):
+    # Each construction on its own (auto keeps the smaller, so it tests only the winners).
     rng = np.random.default_rng(seed)
     phi = random_formula(rng, depth)
-    check_agreement(phi, [random_word(rng) for _ in range(20)])
+    check_agreement(phi, [random_word(rng) for _ in range(20)], construction)
 
 
 @pytest.mark.parametrize(
