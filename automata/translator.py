@@ -812,7 +812,9 @@ class _Builder:
                     step = sym.normalize(sym.enc(step_id))
                     if step == sym.false:
                         continue
-                    key = _BP(step, main, sym.true, False)
+                    # Start as if a round just ended: one extra accepting visit changes no
+                    # Büchi run, and the start merges with the states after a round.
+                    key = _BP(step, main, sym.true, True)
                     self._step_ids.setdefault(key, step_id)
                     found.setdefault((step, main), key)
         targets = list(found.values())
@@ -1035,7 +1037,7 @@ class _Builder:
         ))
         if not strongest:
             return _Acc(safety, (), 0, sym.true, True)
-        return _Acc(safety, strongest, 0, self._fresh(strongest[0]), False)
+        return _Acc(safety, strongest, 0, self._fresh(strongest[0]), True)  # as above
 
 
 def _undominated(sym: _Symbolic, targets: list[_Acc]) -> list[_Acc]:

@@ -29,7 +29,7 @@ def paper() -> LDBA:
 
 @pytest.fixture(scope="module")
 def special() -> LDBA:
-    return translate(parse(SPECIAL))
+    return translate(parse(SPECIAL), construction="master")
 
 
 @pytest.fixture
