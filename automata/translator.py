@@ -1270,8 +1270,10 @@ def translate(
         best: LDBA | None = None
         error: TranslationLimitError | None = None
         for mode in ("master", "breakpoint"):
+            # The second construction only matters if it can win: bound its exploration.
+            limit = state_limit if best is None else min(state_limit, 4 * best.n_states + 64)
             try:
-                a = translate(phi, state_limit=state_limit, reduce=reduce, construction=mode)
+                a = translate(phi, state_limit=limit, reduce=reduce, construction=mode)
             except TranslationLimitError as e:
                 error = error or e
                 continue
