@@ -241,7 +241,12 @@ class _Core:
             return True  # X a holds now only if a holds next, which F b covers
         if ka == "G" and self.implies(a[1], j):
             return True
-        if ka == kb and ka in ("X", "F", "G"):
+        if ka == kb == "G":
+            # G x holds at every later position too, so G x => y already gives G x => G y.
+            return self.implies(a[1], b[1]) or self.implies(i, b[1])
+        if ka == kb == "F":
+            return self.implies(a[1], j)  # x => F y gives F x => F y
+        if ka == kb == "X":
             return self.implies(a[1], b[1])
         if ka == kb and ka in ("U", "R", "W", "M"):
             return self.implies(a[1], b[1]) and self.implies(a[2], b[2])
@@ -251,14 +256,14 @@ class _Core:
             return True  # a U b holds now only if a or b does
         if ka in ("R", "M") and self.implies(a[2], j):
             return True  # a R b needs b now
-        if ka == "U" and kb == "F" and self.implies(a[2], b[1]):
+        if ka == "U" and kb == "F" and self.implies(a[2], j):
             return True
         if ka == "M" and kb == "F" and self.implies(a[1], b[1]):
             return True
         if ka == "G" and kb in ("R", "W"):
-            return self.implies(a[1], b[2] if kb == "R" else b[1])
-        if ka == "G" and kb == "G":
-            return self.implies(a[1], b[1])
+            # G x => G z => y R z, and G x => G y => y W z, when G x => z (resp. y).
+            k = b[2] if kb == "R" else b[1]
+            return self.implies(a[1], k) or self.implies(i, k)
         return False
 
     def subformulas(self, roots: Iterable[int]) -> set[int]:

@@ -136,3 +136,50 @@ def test_unreduced_translation_is_also_correct():
             pl = [ldba_letter(x, auto.aps) for x in prefix]
             ll = [ldba_letter(x, auto.aps) for x in loop]
             assert auto.accepts(pl, ll) == small.accepts(pl, ll)
+
+
+def _core_to_formula(core, i, aps):
+    """Back from the translator's internal NNF to a Formula, for the evaluator."""
+    n = core.nodes[i]
+    k = n[0]
+    if k == "tt":
+        return fm.TRUE
+    if k == "ff":
+        return fm.FALSE
+    if k == "lit":
+        return aps[n[1]] if n[2] else ~aps[n[1]]
+    if k in ("and", "or"):
+        parts = [_core_to_formula(core, a, aps) for a in sorted(n[1])]
+        return fm.conj(*parts) if k == "and" else fm.disj(*parts)
+    args = [_core_to_formula(core, a, aps) for a in n[1:]]
+    return {"X": fm.X, "F": fm.F, "G": fm.G, "U": fm.U, "R": fm.R, "W": fm.W, "M": fm.M}[k](*args)
+
+
+def test_syntactic_implications_are_sound():
+    # The normalisation of states relies on _Core.implies: every claimed implication must hold
+    # on every word (checked with the reference evaluator on random lasso words).
+    from automata.formula import atoms
+    from automata.transform import unroll
+    from automata.translator import _Core, _to_core
+
+    rng = np.random.default_rng(11)
+    claimed = 0
+    for _ in range(60):
+        core = _Core()
+        aps: list = []
+        ids: dict = {}
+        roots = [_to_core(unroll(random_formula(rng, 3)), core, aps, ids) for _ in range(3)]
+        subs = sorted(core.subformulas(roots))
+        words = [random_word(rng) for _ in range(25)]
+        for i in subs:
+            for j in subs:
+                if i == j or not core.implies(i, j):
+                    continue
+                claimed += 1
+                fi, fj = _core_to_formula(core, i, aps), _core_to_formula(core, j, aps)
+                props = tuple(atoms(fm.conj(fi, fj, *PROPS)))
+                for pre, loop in words:
+                    if evaluate(fi, letter_sets(pre, props), letter_sets(loop, props)):
+                        assert evaluate(fj, letter_sets(pre, props), letter_sets(loop, props)), (
+                            f"{fi} does not imply {fj} on {pre} ({loop})^w")
+    assert claimed > 50
