@@ -457,31 +457,38 @@ class _Symbolic:
             v = self._tvar[j] = self.bdd.var(f"t{j}")
         return v
 
-    def enc(self, i: int) -> Any:
-        """Formula ``i`` as a state: a BDD over next-state variables."""
-        r = self._enc.get(i)
-        if r is not None:
-            return r
+    def _boolean(self, i: int, prefix: str, rec: Any) -> Any:
+        """The propositional cases of ``enc`` and ``af``: literals become variable ``prefix``i,
+        connectives recurse with ``rec``; None for a temporal formula."""
         n = self.core.nodes[i]
         k = n[0]
         if k == "tt":
-            r = self.true
-        elif k == "ff":
-            r = self.false
-        elif k == "lit":
-            v = self.bdd.var(f"p{n[1]}")
-            r = v if n[2] else ~v
-        elif k == "and":
+            return self.true
+        if k == "ff":
+            return self.false
+        if k == "lit":
+            v = self.bdd.var(f"{prefix}{n[1]}")
+            return v if n[2] else ~v
+        if k == "and":
             r = self.true
             for a in n[1]:
-                r &= self.enc(a)
-        elif k == "or":
+                r &= rec(a)
+            return r
+        if k == "or":
             r = self.false
             for a in n[1]:
-                r |= self.enc(a)
-        else:
-            r = self.tvar(i)
-        self._enc[i] = r
+                r |= rec(a)
+            return r
+        return None
+
+    def enc(self, i: int) -> Any:
+        """Formula ``i`` as a state: a BDD over next-state variables."""
+        r = self._enc.get(i)
+        if r is None:
+            r = self._boolean(i, "p", self.enc)
+            if r is None:
+                r = self.tvar(i)
+            self._enc[i] = r
         return r
 
     def af(self, i: int) -> Any:
@@ -491,21 +498,9 @@ class _Symbolic:
             return r
         n = self.core.nodes[i]
         k = n[0]
-        if k == "tt":
-            r = self.true
-        elif k == "ff":
-            r = self.false
-        elif k == "lit":
-            v = self.bdd.var(f"a{n[1]}")
-            r = v if n[2] else ~v
-        elif k == "and":
-            r = self.true
-            for a in n[1]:
-                r &= self.af(a)
-        elif k == "or":
-            r = self.false
-            for a in n[1]:
-                r |= self.af(a)
+        r = self._boolean(i, "a", self.af)
+        if r is not None:
+            pass
         elif k == "X":
             r = self.enc(n[1])
         elif k == "F":

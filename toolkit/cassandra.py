@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from toolkit.errors import ModelError, ParseError
 from toolkit.fileio import atomic_write_text
-from toolkit.model import DENSE_LIMIT, POMDP, Storage
+from toolkit.model import DENSE_LIMIT, POMDP, Storage, renormalize_rows
 
 _TOKEN = re.compile(r"[^\s:]+|:")
 _COMMENT = re.compile(r"#[^\n]*")
@@ -594,11 +594,8 @@ class _RawModel:
         T = [self.T[a] for a in range(self.n_a)] if self.dense else self._sparse_T()
         Z = self.Z
         p0 = self.start_distribution()
-        if renormalize:
-            T = [_renorm(m) for m in T]
-            sums = Z.sum(axis=2, keepdims=True)
-            Z = Z / np.where(sums > 0, sums, 1.0)
-            p0 = p0 / p0.sum() if p0.sum() > 0 else p0
+        if renormalize:  # before the reduction of R, which needs distributions
+            T, Z, p0 = renormalize_rows(T, Z, p0)
         R = self._expected_R(T, Z)
         if self.values == "cost":
             R = -R
@@ -616,14 +613,6 @@ def _member(token: str, n_s: int) -> int:
     if _INT.fullmatch(token) and int(token) < n_s:
         return int(token)
     raise ModelError(f"#@region names unknown state {token!r}")
-
-
-def _renorm(m: Any) -> Any:
-    sums = np.asarray(m.sum(axis=1)).ravel()
-    scale = 1.0 / np.where(sums > 0, sums, 1.0)
-    if sp.issparse(m):
-        return sp.csr_array(sp.diags_array(scale) @ m)
-    return m * scale[:, None]
 
 
 # -- writer ------------------------------------------------------------------------------------

@@ -358,11 +358,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_domain(args: argparse.Namespace) -> int:
     from toolkit.cassandra import write_pomdp
 
-    model = load_model(args.name) if not Path(args.name).exists() else None
-    if model is None:
+    if Path(args.name).exists():
         from toolkit.errors import IltlError
 
         raise IltlError(f"{args.name}: expected a built-in domain name, not a file")
+    model = load_model(args.name)
     write_pomdp(model, args.output)
     print(f"wrote {args.output} ({model.n_states} states, {model.n_actions} actions)")
     return 0

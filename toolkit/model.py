@@ -136,10 +136,7 @@ class POMDP:
             Ra = np.broadcast_to(Ra, (n_a, Ra.shape[0]))
         pa = np.full(n_s, 1.0 / n_s) if p0 is None else np.asarray(p0, dtype=float)
         if renormalize:
-            mats = [_renormalize_rows(m) for m in mats]
-            Za = Za / np.where(Za.sum(axis=2, keepdims=True) > 0, Za.sum(axis=2, keepdims=True), 1)
-            if pa.ndim == 1 and pa.sum() > 0:
-                pa = pa / pa.sum()
+            mats, Za, pa = renormalize_rows(mats, Za, pa)
         mats = _choose_storage(mats, n_s, storage)
         reg: dict[str, tuple[int, ...]] = {}
         for rname, members in (regions or {}).items():
@@ -400,10 +397,21 @@ def _as_matrices(T: Any, n_a: int) -> list[Any]:
 
 def _renormalize_rows(m: Any) -> Any:
     sums = np.asarray(m.sum(axis=1)).ravel()
-    scale = np.where(sums > 0, 1.0 / np.where(sums > 0, sums, 1.0), 1.0)
+    scale = 1.0 / np.where(sums > 0, sums, 1.0)
     if sp.issparse(m):
         return sp.csr_array(sp.diags_array(scale) @ m)
     return np.asarray(m) * scale[:, None]
+
+
+def renormalize_rows(
+    mats: list[Any], Z: np.ndarray, p0: np.ndarray
+) -> tuple[list[Any], np.ndarray, np.ndarray]:
+    """Divide each row of T, Z and p0 by its sum (rows of zeros stay zero, and invalid)."""
+    sums = Z.sum(axis=-1, keepdims=True)
+    Z = Z / np.where(sums > 0, sums, 1.0)
+    if p0.ndim == 1 and p0.sum() > 0:
+        p0 = p0 / p0.sum()
+    return [_renormalize_rows(m) for m in mats], Z, p0
 
 
 def _choose_storage(mats: list[Any], n_s: int, storage: Storage) -> list[Any]:
