@@ -45,11 +45,12 @@ def _quiet_class() -> type:
 
     class _QuietBDD(dd.bdd.BDD):
         # dd asserts at deletion that no node is still referenced; caches and the garbage
-        # collector's order make that assertion fire spuriously at interpreter exit.
+        # collector's order make that assertion fire spuriously at interpreter exit, where dd's
+        # own ``inspect.stack()`` can also fail (KeyError '__main__'): nothing to report then.
         def __del__(self) -> None:
             try:
                 super().__del__()
-            except AssertionError:
+            except Exception:  # noqa: BLE001
                 pass
 
     return _QuietBDD

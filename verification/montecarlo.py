@@ -1,0 +1,951 @@
+"""Monte Carlo verification: simulate the true POMDP under a policy and estimate P(Büchi).
+
+Each run draws a hidden state from ``p0`` and steps the TRUE model
+(:class:`toolkit.simulate.Simulator`); the policy only sees the belief, which the Bayes filter
+(:func:`toolkit.belief.update`, the paper's eq. "belief update") tracks from the observations;
+the LDBA reads the label of the belief being left (``docs/corrections.md``, section 2). All of
+this is vectorised over a batch of runs: hidden states ``(N,)``, beliefs ``(N, S)`` and
+automaton states.
+
+Epsilon-moves. When the controller leaves them to the verifier (the ``"optimal"`` rule of
+:func:`toolkit.policy.as_controller`), every run of the LDBA on the belief word is followed at
+once: a boolean matrix ``(N, n_states)`` holds the set of automaton states the LDBA can be in
+(the initial-component run plus the accepting-component runs that jumped at some earlier
+step). Otherwise one automaton state per run is tracked and the policy's epsilon-actions
+(product action ``>= A``) move it without a time step.
+
+Deciding a run. A run is decided *exactly* as soon as
+
+* some tracked automaton state is an *accepting sink* -- every state reachable from it is
+  accepting and has guards covering all letters, so every continuation is accepted; or
+* every tracked state is *rejecting* -- the sink ``-1`` or a state from which no accepting
+  cycle of the automaton graph is reachable.
+
+Runs still undecided after ``horizon`` steps are judged by the *horizon rule*: accepted when
+an automaton run that was already alive ``window`` steps before the end visited an accepting
+state in those last ``window`` steps and is still alive at the end (jumps made inside the
+window do not count: a fresh jump would make ``F G p`` look satisfied after any single step
+with ``p``). The result reports how many runs each way decided them.
+
+Statistics come from :mod:`verification.stats`: a Clopper--Pearson or Wilson interval, the
+Okamoto (Chernoff--Hoeffding) sample size for a requested precision, and Wald's SPRT for
+``P >= p``.
+
+Parallelism. Runs are split into chunks of ``batch`` runs, each with its own child generator
+spawned from the ``rng`` passed in, so the result depends on the seed, ``runs`` and ``batch``
+but not on the number of workers. Chunks go to any object with ``submit(fn, *args)`` whose
+futures have ``result()``: a :class:`concurrent.futures.Executor` (a local
+:class:`~concurrent.futures.ProcessPoolExecutor` is made when ``workers > 1``) or a Dask
+``distributed.Client``. What is sent pickles: the model's fields, the LDBA as a table of guard
+cubes (its BDD manager does not pickle), the policy (with ``cloudpickle`` when plain pickle
+fails, e.g. for lambdas); each worker rebuilds the product once and caches it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import dataclasses
+import functools
+import math
+import pickle
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from toolkit import belief as _belief
+from toolkit.model import POMDP
+from toolkit.policy import Controller, FiniteStateController, PolicyError, as_controller
+from toolkit.product import Product
+from toolkit.simulate import Simulator
+from verification.result import VerificationResult
+from verification.stats import (
+    MonteCarloError,
+    check_confidence,
+    check_sprt,
+    clopper_pearson,
+    okamoto_sample_size,
+    sprt_boundaries,
+    sprt_first_decision,
+)
+from verification.stats import interval as _interval
+
+__all__ = [
+    "AutomatonTables",
+    "ChunkResult",
+    "MonteCarloError",
+    "SPRTResult",
+    "automaton_tables",
+    "sprt",
+    "verify_montecarlo",
+]
+
+#: Outcome codes of one run (bit 0: accepted).
+REJECTED_EXACTLY, ACCEPTED_EXACTLY, REJECTED_BY_HORIZON, ACCEPTED_BY_HORIZON = 0, 1, 2, 3
+
+#: Default cap on batch * n_states (beliefs held per chunk): 2^22 floats = 32 MiB.
+_BATCH_CELLS = 1 << 22
+
+
+# -- the automaton as plain tables ---------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AutomatonTables:
+    """The LDBA as plain arrays: what the simulation needs, picklable.
+
+    ``cubes[q]`` lists ``(mask, value, target)``: letter ``x`` goes to ``target`` when
+    ``x & mask == value``. ``table[q, x]`` (when the alphabet is small) is the same as a lookup
+    table, ``-1`` for the rejecting sink. ``epsilon`` is the ``(n, n)`` epsilon adjacency;
+    ``eps_source[k], eps_target[k]`` is product action ``A + k``. ``accepting_sink`` and
+    ``rejecting`` (with epsilon-edges) / ``rejecting_no_eps`` (without) are the exactly
+    decided states described in the module docstring.
+    """
+
+    n_states: int
+    initial: int
+    cubes: tuple[tuple[tuple[int, int, int], ...], ...]
+    table: np.ndarray | None
+    accepting: np.ndarray
+    epsilon: np.ndarray
+    eps_source: np.ndarray
+    eps_target: np.ndarray
+    accepting_sink: np.ndarray
+    rejecting: np.ndarray
+    rejecting_no_eps: np.ndarray
+
+    def step_state(self, q: int, letters: np.ndarray) -> np.ndarray:
+        """``delta(q, x)`` for one state ``q >= 0`` and many letters; -1 is the sink."""
+        if self.table is not None:
+            return self.table[q, letters]
+        out = np.full(letters.shape, -1, dtype=np.int64)
+        for mask, value, target in self.cubes[q]:
+            out[(letters & mask) == value] = target
+        return out
+
+    def step(self, states: np.ndarray, letters: np.ndarray) -> np.ndarray:
+        """``delta(q_i, x_i)`` for many pairs; ``q_i = -1`` stays -1."""
+        out = np.full(states.shape, -1, dtype=np.int64)
+        for q in np.unique(states[states >= 0]):
+            sel = states == q
+            out[sel] = self.step_state(int(q), letters[sel])
+        return out
+
+
+def _reach(succ: Sequence[Sequence[int]], sources: Sequence[int]) -> set[int]:
+    seen = set(sources)
+    todo = list(sources)
+    while todo:
+        v = todo.pop()
+        for w in succ[v]:
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def _rejecting(n: int, succ: Sequence[Sequence[int]], accepting: np.ndarray) -> np.ndarray:
+    """States from which no cycle through an accepting state is reachable."""
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import connected_components
+
+    rows = [q for q in range(n) for _ in succ[q]]
+    cols = [t for q in range(n) for t in succ[q]]
+    g = csr_array((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    _, comp = connected_components(g, directed=True, connection="strong")
+    good: list[int] = []
+    for c in np.unique(comp):
+        members = np.flatnonzero(comp == c)
+        cyclic = members.size > 1 or int(members[0]) in succ[int(members[0])]
+        if cyclic and accepting[members].any():
+            good.extend(int(m) for m in members)
+    pred: list[list[int]] = [[] for _ in range(n)]
+    for q in range(n):
+        for t in succ[q]:
+            pred[t].append(q)
+    alive = _reach(pred, good)
+    return np.array([q not in alive for q in range(n)], dtype=bool)
+
+
+def automaton_tables(ldba: Any) -> AutomatonTables:
+    """The :class:`AutomatonTables` of an :class:`~automata.ldba.LDBA`."""
+    n = ldba.n_states
+    cubes = tuple(tuple(c) for c in ldba._cubes)
+    k = ldba.n_aps
+    table = None
+    if k <= 16 and n * (1 << k) <= 1 << 22:
+        letters = np.arange(1 << k, dtype=np.int64)
+        table = np.full((n, 1 << k), -1, dtype=np.int64)
+        for q in range(n):
+            for mask, value, target in cubes[q]:
+                table[q, (letters & mask) == value] = target
+    accepting = np.zeros(n, dtype=bool)
+    accepting[sorted(ldba.accepting)] = True
+    eps = np.zeros((n, n), dtype=bool)
+    for q, t in ldba.epsilon_edges:
+        eps[q, t] = True
+    letter_succ = [sorted({t for _, _, t in cubes[q]}) for q in range(n)]
+    full_succ = [sorted(set(letter_succ[q]) | set(ldba.epsilon[q])) for q in range(n)]
+    bdd = ldba.bdd
+    complete = [
+        functools.reduce(lambda a, b: a | b, (e.guard for e in ldba.edges[q]), bdd.false)
+        == bdd.true
+        for q in range(n)
+    ]
+    acc_sink = np.zeros(n, dtype=bool)
+    for q in range(n):
+        r = _reach(full_succ, [q])
+        acc_sink[q] = all(accepting[x] and complete[x] for x in r)
+    src = np.array([q for q, _ in ldba.epsilon_edges], dtype=np.int64)
+    tgt = np.array([t for _, t in ldba.epsilon_edges], dtype=np.int64)
+    return AutomatonTables(
+        n, int(ldba.initial), cubes, table, accepting, eps, src, tgt, acc_sink,
+        _rejecting(n, full_succ, accepting), _rejecting(n, letter_succ, accepting),
+    )
+
+
+# -- one chunk of runs ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ChunkResult:
+    """The outcome of one chunk: ``outcome[i]`` is one of the four codes of run ``i``."""
+
+    outcome: np.ndarray
+    belief_steps: int
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Context:
+    """Everything a chunk needs, built once per verification (and once per worker)."""
+
+    model: POMDP
+    product: Product
+    controller: Controller
+    tables: AutomatonTables
+    simulator: Simulator
+    fsc: FiniteStateController | None
+    never: bool  # epsilon rule "never" for a policy that does not choose epsilon-moves
+
+
+def _make_context(product: Product, policy: Any, epsilon: Any,
+                  tables: AutomatonTables | None = None) -> _Context:
+    controller = as_controller(policy, product, epsilon=epsilon)
+    own_eps = isinstance(policy, Controller) or (
+        hasattr(policy, "act") and not isinstance(policy, FiniteStateController)
+    )
+    fsc = None
+    if isinstance(policy, FiniteStateController) and epsilon in ("optimal", "never"):
+        fsc = policy  # vectorised below: its actions and memory are plain tables
+    return _Context(
+        product.model, product, controller, tables or automaton_tables(product.ldba),
+        Simulator(product.model), fsc, epsilon == "never" and not own_eps,
+    )
+
+
+def _check_actions(a: Any, n: int, limit: int) -> np.ndarray:
+    """The policy's actions as an int array of ``n`` indices in ``0..limit-1``, or a clear error."""
+    arr = np.asarray(a)
+    if arr.shape != (n,):
+        raise PolicyError(f"the policy's batch form returned shape {arr.shape} for {n} beliefs; "
+                          f"one action index per belief is needed")
+    if not np.issubdtype(arr.dtype, np.integer):
+        if not np.issubdtype(arr.dtype, np.floating) or not np.all(np.mod(arr, 1) == 0):
+            raise PolicyError(f"the policy returned {arr.dtype} values, not action indices")
+    out = arr.astype(np.int64)
+    bad = (out < 0) | (out >= limit)
+    if bad.any():
+        raise PolicyError(f"the policy chose action {int(out[bad][0])}, but only actions "
+                          f"0..{limit - 1} exist here: a policy for another model?")
+    return out
+
+
+class _Runs:
+    """The active (undecided) runs of a chunk, and how to ask the policy for their actions."""
+
+    def __init__(self, ctx: _Context, n: int, rng: np.random.Generator) -> None:
+        self.ctx = ctx
+        model = ctx.model
+        self.idx = np.arange(n)
+        self.s = ctx.simulator.initial_states(n, rng)
+        self.B = np.tile(model.p0, (n, 1))
+        c = ctx.controller
+        if ctx.fsc is not None:
+            self.mem: Any = np.full(n, ctx.fsc.initial, dtype=np.int64)
+        elif c.has_memory:
+            self.mem = [c.memory0] * n
+        else:
+            self.mem = None
+
+    def keep(self, keep: np.ndarray) -> None:
+        self.idx = self.idx[keep]
+        self.s = self.s[keep]
+        self.B = self.B[keep]
+        if isinstance(self.mem, np.ndarray):
+            self.mem = self.mem[keep]
+        elif self.mem is not None:
+            self.mem = [m for m, k in zip(self.mem, keep, strict=True) if k]
+
+    def actions(self, q: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Product actions of the runs ``rows`` (all when None) at automaton states ``q``."""
+        ctx = self.ctx
+        c = ctx.controller
+        B = self.B if rows is None else self.B[rows]
+        limit = ctx.model.n_actions if c.epsilon_by_verifier else ctx.product.n_actions
+        if ctx.fsc is not None:
+            mem = self.mem if rows is None else self.mem[rows]
+            return np.asarray(ctx.fsc.actions, dtype=np.int64)[mem]
+        if c.vectorised:
+            return _check_actions(c.act_batch(B, q), B.shape[0], limit)
+        sel = range(len(self.idx)) if rows is None else rows
+        mem = self.mem
+        out = [c.act(self.B[i], int(qi), None if mem is None else mem[i])
+               for i, qi in zip(sel, q, strict=True)]
+        return _check_actions(np.array(out, dtype=np.int64), B.shape[0], limit)
+
+    def epsilon_memory(self, rows: np.ndarray, acts: np.ndarray) -> None:
+        if isinstance(self.mem, list):
+            c = self.ctx.controller
+            for i, a in zip(rows, acts, strict=True):
+                self.mem[i] = c.next_memory(self.mem[i], int(a), -1)
+
+    def advance(self, a: np.ndarray, rng: np.random.Generator) -> None:
+        """One step of the true model and of the Bayes filter (eq. "belief update")."""
+        ctx = self.ctx
+        step = ctx.simulator.step(self.s, a, rng)
+        self.s = step.state
+        obs = step.observation
+        B = self.B
+        for act in np.unique(a):
+            sel = a == act
+            B[sel] = _belief.update(ctx.model, B[sel], int(act), obs[sel])
+        if ctx.fsc is not None:
+            self.mem = np.asarray(ctx.fsc.transitions, dtype=np.int64)[self.mem, obs]
+        elif isinstance(self.mem, list):
+            c = ctx.controller
+            self.mem = [c.next_memory(m, int(x), int(o))
+                        for m, x, o in zip(self.mem, a, obs, strict=True)]
+
+
+def _set_step(tab: AutomatonTables, M: np.ndarray, letters: np.ndarray,
+              carry: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Letter successors of state sets ``M`` (N, n); ``carry`` flags travel along the edges."""
+    out = np.zeros_like(M)
+    cout = None if carry is None else np.zeros_like(carry)
+    for q in range(M.shape[1]):
+        rows = np.flatnonzero(M[:, q])
+        if rows.size == 0:
+            continue
+        tgt = tab.step_state(q, letters[rows])
+        ok = tgt >= 0
+        r, t = rows[ok], tgt[ok]
+        out[r, t] = True
+        if cout is not None and carry is not None:
+            cout[r, t] |= carry[r, q]
+    return out, cout
+
+
+def simulate_chunk(ctx: _Context, n: int, rng: np.random.Generator, horizon: int,
+                   window: int) -> ChunkResult:
+    """Simulate ``n`` runs for at most ``horizon`` steps; the outcome code of each run."""
+    t0 = time.perf_counter()
+    if ctx.controller.epsilon_by_verifier:
+        out, steps = _chunk_all_runs(ctx, n, rng, horizon, window)
+    else:
+        out, steps = _chunk_one_run(ctx, n, rng, horizon, window)
+    return ChunkResult(out, steps, time.perf_counter() - t0)
+
+
+def _chunk_all_runs(ctx: _Context, n: int, rng: np.random.Generator, horizon: int,
+                    window: int) -> tuple[np.ndarray, int]:
+    """Follow every run of the LDBA at once (epsilon-moves resolved by the verifier)."""
+    tab = ctx.tables
+    runs = _Runs(ctx, n, rng)
+    outcome = np.full(n, -1, dtype=np.int8)
+    S = np.zeros((n, tab.n_states), dtype=bool)
+    S[:, tab.initial] = True
+    has_eps = bool(tab.epsilon.any())
+    eps = tab.epsilon.astype(np.uint8)
+    W: np.ndarray | None = None  # runs alive at the window's start, followed without new jumps
+    V: np.ndarray | None = None  # ... and whether they visited an accepting state since
+    w0 = horizon - window + 1
+    steps = 0
+    for t in range(horizon + 1):
+        C = (S | ((S.astype(np.uint8) @ eps) > 0)) if has_eps else S
+        acc = (C & tab.accepting_sink).any(axis=1)
+        rej = ~(S & ~tab.rejecting).any(axis=1)
+        if t == w0:
+            W = S.copy()
+            V = W & tab.accepting
+        dec = acc | rej
+        if dec.any():
+            outcome[runs.idx[acc]] = ACCEPTED_EXACTLY
+            outcome[runs.idx[rej & ~acc]] = REJECTED_EXACTLY
+            keep = ~dec
+            runs.keep(keep)
+            S, C = S[keep], C[keep]
+            if W is not None and V is not None:
+                W, V = W[keep], V[keep]
+        if t == horizon or runs.idx.size == 0:
+            break
+        letters = ctx.product.letters(runs.B)
+        # Policies under the "optimal" rule do not read q; give them a tracked state.
+        a = runs.actions(np.argmax(S, axis=1))
+        S, _ = _set_step(tab, C, letters)
+        if W is not None and V is not None:
+            W, V = _set_step(tab, W, letters, V)
+            assert V is not None
+            V |= W & tab.accepting
+        runs.advance(a, rng)
+        steps += runs.idx.size
+    if runs.idx.size:
+        assert W is not None and V is not None
+        ok = (W & V & ~tab.rejecting).any(axis=1)
+        outcome[runs.idx] = np.where(ok, ACCEPTED_BY_HORIZON, REJECTED_BY_HORIZON)
+    return outcome, steps
+
+
+def _chunk_one_run(ctx: _Context, n: int, rng: np.random.Generator, horizon: int,
+                   window: int) -> tuple[np.ndarray, int]:
+    """Track one automaton state per run; the policy takes its own epsilon-actions."""
+    tab = ctx.tables
+    A = ctx.model.n_actions
+    rejecting = tab.rejecting_no_eps if ctx.never else tab.rejecting
+    # Index -1 (the sink) is the last entry of each mask.
+    acc_sink = np.append(tab.accepting_sink, False)
+    rej = np.append(rejecting, True)
+    accepting = np.append(tab.accepting, False)
+    runs = _Runs(ctx, n, rng)
+    outcome = np.full(n, -1, dtype=np.int8)
+    q = np.full(n, tab.initial, dtype=np.int64)
+    visited = np.zeros(n, dtype=bool)
+    w0 = horizon - window + 1
+    steps = 0
+    for t in range(horizon + 1):
+        acc, dead = acc_sink[q], rej[q]
+        if t >= w0:
+            visited |= accepting[q]
+        dec = acc | dead
+        if dec.any():
+            outcome[runs.idx[acc]] = ACCEPTED_EXACTLY
+            outcome[runs.idx[dead & ~acc]] = REJECTED_EXACTLY
+            keep = ~dec
+            runs.keep(keep)
+            q, visited = q[keep], visited[keep]
+        if t == horizon or runs.idx.size == 0:
+            break
+        a = runs.actions(q)
+        for _ in range(tab.n_states + 1):
+            e = np.flatnonzero(a >= A)
+            if e.size == 0:
+                break
+            k = a[e] - A
+            wrong = tab.eps_source[k] != q[e]
+            if wrong.any():
+                i = int(np.flatnonzero(wrong)[0])
+                raise PolicyError(f"the policy chose epsilon-action {int(a[e][i])} at LDBA state "
+                                  f"{int(q[e][i])}, where it is not enabled")
+            runs.epsilon_memory(e, a[e])
+            q[e] = tab.eps_target[k]
+            a[e] = runs.actions(q[e], e)
+        else:
+            raise PolicyError("the policy keeps choosing epsilon-moves without a model action")
+        letters = ctx.product.letters(runs.B)
+        q = tab.step(q, letters)
+        runs.advance(a, rng)
+        steps += runs.idx.size
+    if runs.idx.size:
+        ok = visited & ~rej[q]
+        outcome[runs.idx] = np.where(ok, ACCEPTED_BY_HORIZON, REJECTED_BY_HORIZON)
+    return outcome, steps
+
+
+# -- shipping the work to other processes --------------------------------------------------------
+
+
+def _ldba_spec(ldba: Any) -> dict[str, Any]:
+    from automata.ldba import guard_cubes
+
+    return {
+        "aps": tuple(ldba.aps),
+        "initial": ldba.initial,
+        "edges": [[(e.target, guard_cubes(ldba.bdd, e.guard, ldba.n_aps)) for e in es]
+                  for es in ldba.edges],
+        "epsilon": ldba.epsilon,
+        "accepting": ldba.accepting,
+        "initial_component": ldba.initial_component,
+        "state_names": ldba.state_names,
+        "name": ldba.name,
+    }
+
+
+def _ldba_from_spec(spec: dict[str, Any]) -> Any:
+    """Rebuild the LDBA (with a fresh BDD manager) from the cube table of its guards."""
+    from automata.ldba import LDBA, Edge, new_manager
+
+    n_aps = len(spec["aps"])
+    bdd = new_manager(n_aps)
+    edges = []
+    for es in spec["edges"]:
+        row = []
+        for target, cubes in es:
+            g = bdd.false
+            for mask, value in cubes:
+                c = bdd.true
+                for i in range(n_aps):
+                    if mask >> i & 1:
+                        v = bdd.var(f"a{i}")
+                        c = c & (v if value >> i & 1 else ~v)
+                g = g | c
+            row.append(Edge(g, target))
+        edges.append(tuple(row))
+    return LDBA(spec["aps"], spec["initial"], tuple(edges), spec["epsilon"], spec["accepting"],
+                spec["initial_component"], bdd, spec["state_names"], spec["name"])
+
+
+def _payload(product: Product, policy: Any, epsilon: Any, tables: AutomatonTables) -> bytes:
+    if isinstance(policy, Controller):
+        raise PolicyError("a Controller is bound to one product and cannot be sent to worker "
+                          "processes: pass the policy itself (workers > 1 or an executor)")
+    model = product.model
+    fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}
+    fields["regions"] = dict(model.regions)
+    data = {
+        "model": fields, "ldba": _ldba_spec(product.ldba), "margin": product.labeler.margin,
+        "policy": policy, "epsilon": epsilon, "tables": tables,
+    }
+    try:
+        return pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as first:  # lambdas, local classes: cloudpickle can send them by value
+        try:
+            import cloudpickle
+
+            return bytes(cloudpickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL))
+        except Exception:
+            raise PolicyError(
+                f"the policy cannot be sent to worker processes ({type(first).__name__}: "
+                f"{first}); use workers=1, or a picklable policy"
+            ) from None
+
+
+_WORKER_CACHE: dict[str, _Context] = {}
+# Free the cached products (and their BDD managers) before the interpreter tears modules down.
+atexit.register(_WORKER_CACHE.clear)
+
+
+def _worker_context(payload: bytes, token: str) -> _Context:
+    ctx = _WORKER_CACHE.get(token)
+    if ctx is None:
+        from toolkit.product import product as make_product
+
+        data = pickle.loads(payload)
+        model = POMDP(**data["model"])
+        prod = make_product(model, _ldba_from_spec(data["ldba"]), margin=data["margin"])
+        ctx = _make_context(prod, data["policy"], data["epsilon"], data["tables"])
+        while len(_WORKER_CACHE) >= 2:  # one verification at a time, keep it small
+            _WORKER_CACHE.pop(next(iter(_WORKER_CACHE)))
+        _WORKER_CACHE[token] = ctx
+    return ctx
+
+
+def run_chunk(payload: bytes, token: str, index: int, n: int, rng: np.random.Generator,
+              horizon: int, window: int) -> ChunkResult:
+    """Worker entry point: simulate chunk ``index`` (``index`` only keeps task keys distinct)."""
+    return simulate_chunk(_worker_context(payload, token), n, rng, horizon, window)
+
+
+class _Runner:
+    """Runs chunks inline, on a given executor, or on a local process pool it owns."""
+
+    def __init__(self, product: Product, policy: Any, epsilon: Any, ctx: _Context,
+                 executor: Any, workers: int, horizon: int, window: int) -> None:
+        self.ctx = ctx
+        self.horizon = horizon
+        self.window = window
+        self.own: ProcessPoolExecutor | None = None
+        self.executor = executor
+        if executor is None and workers > 1:
+            self.own = ProcessPoolExecutor(max_workers=workers)
+            self.executor = self.own
+        if self.executor is not None:
+            if not callable(getattr(self.executor, "submit", None)):
+                raise MonteCarloError(
+                    f"executor must have submit() (a concurrent.futures.Executor or a Dask "
+                    f"Client), got {type(executor).__name__}")
+            self.payload = _payload(product, policy, epsilon, ctx.tables)
+            self.token = uuid.uuid4().hex
+        self.index = 0
+
+    def run(self, sizes: Sequence[int], rngs: Sequence[np.random.Generator]
+            ) -> Iterator[ChunkResult]:
+        """Chunk results in submission order (all chunks are submitted first)."""
+        if self.executor is None:
+            for n, g in zip(sizes, rngs, strict=True):
+                yield simulate_chunk(self.ctx, n, g, self.horizon, self.window)
+            return
+        futures = []
+        for n, g in zip(sizes, rngs, strict=True):
+            futures.append(self.executor.submit(run_chunk, self.payload, self.token,
+                                                self.index, n, g, self.horizon, self.window))
+            self.index += 1
+        for f in futures:
+            yield f.result()
+
+    def close(self) -> None:
+        if self.own is not None:
+            self.own.shutdown(wait=True, cancel_futures=True)
+
+
+# -- progress ------------------------------------------------------------------------------------
+
+
+def _progress_reporter(progress: Any, total: int, what: str) -> Callable[[int], None]:
+    """``update(done)``: a callable ``progress(done, total)``, or a stderr bar when ``progress``
+    is True, or None and stderr is a terminal (shown only once a run takes over a second)."""
+    if callable(progress):
+        return lambda done: progress(done, total)
+    if progress is False or (progress is None and not sys.stderr.isatty()):
+        return lambda done: None
+    start = time.perf_counter()
+    shown = [False]
+
+    def update(done: int) -> None:
+        el = time.perf_counter() - start
+        if not shown[0] and el < 1.0 and done < total and progress is None:
+            return
+        shown[0] = True
+        frac = done / total if total else 1.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{what}: [{bar:<30}] {done}/{total} runs  {el:6.1f} s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return update
+
+
+# -- validation ----------------------------------------------------------------------------------
+
+
+def _int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise MonteCarloError(f"{name} = {value!r}: must be a whole number")
+    if value < minimum:
+        raise MonteCarloError(f"{name} = {value!r}: must be at least {minimum}")
+    return int(value)
+
+
+def _common(product: Any, rng: Any, horizon: Any, window: Any, workers: Any, batch: Any,
+            default_batch: int) -> tuple[int, int, int, int]:
+    if not isinstance(product, Product):
+        raise MonteCarloError(
+            f"expected a Product (toolkit.product.product(model, ldba)), got "
+            f"{type(product).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise MonteCarloError(
+            f"rng must be a numpy Generator (np.random.default_rng(seed)), got "
+            f"{type(rng).__name__}")
+    h = _int("horizon", horizon, 1)
+    w = max(1, h // 2) if window is None else _int("window", window, 1)
+    if w > h:
+        raise MonteCarloError(f"window = {w} is longer than the horizon {h}")
+    nw = _int("workers", workers, 1)
+    cap = max(64, _BATCH_CELLS // max(1, product.model.n_states))
+    b = min(default_batch, cap) if batch is None else _int("batch", batch, 1)
+    return h, w, nw, b
+
+
+def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
+    """``n`` independent child generators of ``rng`` (SeedSequence spawning when available)."""
+    try:
+        return rng.spawn(n)
+    except (TypeError, ValueError, AttributeError):  # a bit generator without a SeedSequence
+        return [np.random.default_rng(int(s)) for s in rng.integers(0, 2**63, size=n)]
+
+
+def _seed_info(rng: np.random.Generator) -> dict[str, Any]:
+    ss = getattr(rng.bit_generator, "seed_seq", None)
+    if ss is None or not hasattr(ss, "entropy"):
+        return {"seed": None}
+    return {"seed": ss.entropy, "spawn_key": tuple(ss.spawn_key)}
+
+
+def _counts(outcome: np.ndarray) -> dict[str, int]:
+    c = np.bincount(outcome.astype(np.int64), minlength=4)
+    return {
+        "accepted_exactly": int(c[ACCEPTED_EXACTLY]),
+        "rejected_exactly": int(c[REJECTED_EXACTLY]),
+        "accepted_by_horizon": int(c[ACCEPTED_BY_HORIZON]),
+        "rejected_by_horizon": int(c[REJECTED_BY_HORIZON]),
+    }
+
+
+def _horizon_notes(d: dict[str, int], n: int, horizon: int, window: int,
+                   confidence: float) -> tuple[list[str], dict[str, Any]]:
+    judged = d["accepted_by_horizon"] + d["rejected_by_horizon"]
+    extra: dict[str, Any] = {"judged_by_horizon": judged}
+    if judged == 0:
+        return ["every run was decided exactly (it entered an accepting or a rejecting sink)"], \
+            extra
+    lo, _ = clopper_pearson(d["accepted_exactly"], n, confidence)
+    _, hi = clopper_pearson(n - d["rejected_exactly"], n, confidence)
+    extra["interval_horizon_free"] = [lo, hi]
+    return [
+        f"{judged} of {n} runs ({100 * judged / n:.3g}%) were not decided exactly within "
+        f"{horizon} steps and were judged by the horizon rule (an accepting state seen in the "
+        f"last {window} steps); the interval is for that judgement. Counting them all as "
+        f"rejecting / accepting gives [{lo:.6g}, {hi:.6g}] (interval_horizon_free)"
+    ], extra
+
+
+# -- the verifiers -------------------------------------------------------------------------------
+
+
+def verify_montecarlo(
+    product: Product,
+    policy: Any,
+    *,
+    rng: np.random.Generator,
+    epsilon: Any = "optimal",
+    runs: int | None = None,
+    precision: float = 0.01,
+    confidence: float = 0.99,
+    interval: str = "clopper-pearson",
+    horizon: int = 100,
+    window: int | None = None,
+    executor: Any = None,
+    workers: int = 1,
+    batch: int | None = None,
+    progress: Any = None,
+) -> VerificationResult:
+    """Estimate ``P(the Büchi condition holds)`` of ``policy`` on ``product`` by simulation.
+
+    ``runs`` independent runs of the true POMDP (default: the Okamoto / Chernoff--Hoeffding
+    number for ``precision`` and ``confidence``, :func:`~verification.stats.okamoto_sample_size`)
+    give ``value = accepted / runs`` and a ``confidence`` interval (``interval="clopper-pearson"``,
+    exact, or ``"wilson"``) as ``lower`` / ``upper``. ``epsilon`` is the epsilon rule of
+    :func:`toolkit.policy.as_controller`. Runs not decided by an accepting or rejecting sink
+    within ``horizon`` steps are judged by the horizon rule over the last ``window`` steps
+    (default ``horizon // 2``); ``details`` counts each kind, ``notes`` says so.
+
+    ``rng`` is the only source of randomness: chunk ``i`` of ``batch`` runs uses the ``i``-th
+    generator spawned from it, so the result depends on the seed, ``runs`` and ``batch`` only.
+    ``workers > 1`` runs chunks on a local process pool; ``executor`` (anything with
+    ``submit``: a :class:`concurrent.futures.Executor` or a Dask ``distributed.Client``)
+    overrides it. ``progress``: True for a bar on stderr, False for none, a callable
+    ``progress(done, total)``, or None (a bar on a terminal, for runs longer than a second).
+    """
+    start = time.perf_counter()
+    method = interval
+    c = check_confidence(confidence)
+    interval_fn = functools.partial(_interval_checked, method)
+    interval_fn(0, 1, c)  # validates the method name early
+    h, w, nw, b = _common(product, rng, horizon, window, workers, batch, 4096)
+    if runs is None:
+        n = okamoto_sample_size(precision, c)
+        runs_from = "okamoto"
+    else:
+        n = _int("runs", runs, 1)
+        okamoto_sample_size(precision, c)  # validates precision too
+        runs_from = "given"
+    ctx = _make_context(product, policy, epsilon)
+    sizes = [min(b, n - i) for i in range(0, n, b)]
+    rngs = _spawn(rng, len(sizes))
+    runner = _Runner(product, policy, epsilon, ctx, executor, nw, h, w)
+    update = _progress_reporter(progress, n, "Monte Carlo")
+    parts: list[np.ndarray] = []
+    steps = 0
+    sim_seconds = 0.0
+    done = 0
+    try:
+        for res in runner.run(sizes, rngs):
+            parts.append(res.outcome)
+            steps += res.belief_steps
+            sim_seconds += res.seconds
+            done += res.outcome.size
+            update(done)
+    finally:
+        runner.close()
+    outcome = np.concatenate(parts)
+    k = int(np.count_nonzero(outcome & 1))
+    lo, hi = interval_fn(k, n, c)
+    d: dict[str, Any] = _counts(outcome)
+    notes, extra = _horizon_notes(d, n, h, w, c)
+    d.update(extra)
+    seconds = time.perf_counter() - start
+    d.update({"belief_steps": steps, "belief_steps_per_second": steps / seconds if seconds else
+              math.inf, "chunks": len(sizes), "chunk_seconds": sim_seconds})
+    if ctx.controller.epsilon_by_verifier:
+        notes.append("epsilon-moves resolved by the verifier: every run of the LDBA on the "
+                     "belief word was followed at once")
+    params: dict[str, Any] = {
+        "horizon": h, "window": w, "precision": float(precision), "runs_from": runs_from,
+        "interval": method, "epsilon": epsilon if isinstance(epsilon, str) else "user rule",
+        **_seed_info(rng), "workers": nw if executor is None else None,
+        "executor": None if runner.executor is None else type(runner.executor).__name__,
+        "batch": b,
+    }
+    return VerificationResult(
+        method="montecarlo", value=k / n, lower=float(lo), upper=float(hi), confidence=c,
+        seconds=seconds, runs=n, parameters=params, details=d, notes=tuple(notes),
+    )
+
+
+def _interval_checked(method: str, k: int, n: int, confidence: float) -> tuple[float, float]:
+    lo, hi = _interval(method, k, n, confidence)
+    return float(lo), float(hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class SPRTResult:
+    """The outcome of Wald's SPRT of ``P >= threshold + indifference`` against
+    ``P <= threshold - indifference``.
+
+    ``decision`` is ``"accept"`` (the test concluded ``P >= threshold``; by Wald's inequality
+    wrong with probability at most ``beta / (1 - alpha)`` when ``P <= threshold -
+    indifference``), ``"reject"`` (concluded ``P < threshold``; wrong with probability at most
+    ``alpha / (1 - beta)`` when ``P >= threshold + indifference``) or ``"undecided"``
+    (``max_runs`` spent). ``runs`` is how many runs the test
+    used and ``successes`` how many of them were accepting.
+    """
+
+    decision: str
+    hypothesis: str
+    threshold: float
+    indifference: float
+    alpha: float
+    beta: float
+    runs: int
+    successes: int
+    llr: float
+    seconds: float
+    parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
+    details: dict[str, Any] = dataclasses.field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def estimate(self) -> float:
+        return self.successes / self.runs if self.runs else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        from verification.result import _jsonable
+
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["method"] = "sprt"
+        out["notes"] = list(self.notes)
+        return dict(_jsonable(out))
+
+    def to_json(self) -> str:
+        import json
+
+        return json.dumps(self.to_dict())
+
+    def __str__(self) -> str:
+        verdict = {"accept": "accepted", "reject": "rejected", "undecided": "undecided on"}
+        lines = [f"sprt: {verdict[self.decision]} {self.hypothesis}  ({self.runs} runs, "
+                 f"{self.successes} accepting, {self.seconds:.3g} s)"]
+        lines.append(f"  parameters: threshold={self.threshold:g}, indifference="
+                     f"{self.indifference:g}, alpha={self.alpha:g}, beta={self.beta:g}, " +
+                     ", ".join(f"{k}={v}" for k, v in self.parameters.items()))
+        if self.details:
+            lines.append("  details: " + ", ".join(f"{k}={v}" for k, v in self.details.items()))
+        lines.extend(f"  note: {x}" for x in self.notes)
+        return "\n".join(lines)
+
+
+def sprt(
+    product: Product,
+    policy: Any,
+    threshold: float,
+    *,
+    rng: np.random.Generator,
+    indifference: float = 0.01,
+    alpha: float = 0.01,
+    beta: float = 0.01,
+    epsilon: Any = "optimal",
+    max_runs: int = 100_000,
+    horizon: int = 100,
+    window: int | None = None,
+    executor: Any = None,
+    workers: int = 1,
+    batch: int | None = None,
+    progress: Any = None,
+) -> SPRTResult:
+    """Wald's sequential test of "is ``P >= threshold``?" with an indifference region.
+
+    Tests ``H0: P >= threshold + indifference`` against ``H1: P <= threshold - indifference``
+    (Younes & Simmons' formulation), run by run in simulation order, and stops at the first
+    run where the log-likelihood ratio leaves Wald's band (:func:`verification.stats.
+    sprt_boundaries`); ``max_runs`` caps the runs (then ``"undecided"``). Runs are simulated in
+    chunks of ``batch`` (``workers`` or ``executor`` run several chunks at a time); chunk ``i``
+    uses the ``i``-th generator spawned from ``rng``, so the decision does not depend on the
+    number of workers. Other arguments are those of :func:`verify_montecarlo`.
+    """
+    start = time.perf_counter()
+    p_lo, p_hi = check_sprt(threshold, indifference, alpha, beta)
+    h, w, nw, b = _common(product, rng, horizon, window, workers, batch, 512)
+    cap = _int("max_runs", max_runs, 1)
+    ctx = _make_context(product, policy, epsilon)
+    runner = _Runner(product, policy, epsilon, ctx, executor, nw, h, w)
+    wave = nw if executor is None else max(nw, 2)
+    update = _progress_reporter(progress, cap, "SPRT")
+    used: list[np.ndarray] = []
+    succ = fail = 0
+    decision = "continue"
+    submitted = steps = chunks = 0
+    try:
+        while decision == "continue" and submitted < cap:
+            sizes: list[int] = []
+            while len(sizes) < wave and submitted < cap:
+                sizes.append(min(b, cap - submitted))
+                submitted += sizes[-1]
+            for res in runner.run(sizes, _spawn(rng, len(sizes))):
+                if decision != "continue":
+                    continue  # simulated in the same wave, after the decision: discarded
+                chunks += 1
+                acc = (res.outcome & 1).astype(bool)
+                decision, k = sprt_first_decision(acc, p_lo, p_hi, alpha, beta, succ, fail)
+                part = res.outcome[:k]
+                used.append(part)
+                steps += res.belief_steps
+                s = int(np.count_nonzero(part & 1))
+                succ += s
+                fail += part.size - s
+                update(succ + fail)
+    finally:
+        runner.close()
+    from verification.stats import sprt_llr
+
+    outcome = np.concatenate(used) if used else np.zeros(0, dtype=np.int8)
+    d: dict[str, Any] = _counts(outcome)
+    n = succ + fail
+    notes: list[str] = []
+    judged = d["accepted_by_horizon"] + d["rejected_by_horizon"]
+    d["judged_by_horizon"] = judged
+    if judged:
+        notes.append(f"{judged} of {n} runs were judged by the horizon rule (an accepting state "
+                     f"seen in the last {w} of {h} steps); the test is about that judgement")
+    lo_b, hi_b = sprt_boundaries(alpha, beta)
+    d.update({"llr_bounds": [lo_b, hi_b], "belief_steps": steps, "chunks": chunks})
+    if decision == "continue":
+        decision = "undecided"
+        notes.append(f"max_runs = {cap} runs did not decide the test; raise max_runs or the "
+                     "indifference")
+    hyp = f"P >= {float(threshold):g}"
+    return SPRTResult(
+        decision=decision, hypothesis=hyp, threshold=float(threshold),
+        indifference=float(indifference), alpha=float(alpha), beta=float(beta), runs=n,
+        successes=succ, llr=float(sprt_llr(succ, fail, p_lo, p_hi)),
+        seconds=time.perf_counter() - start,
+        parameters={"horizon": h, "window": w, "max_runs": cap, "batch": b,
+                    "epsilon": epsilon if isinstance(epsilon, str) else "user rule",
+                    **_seed_info(rng), "workers": nw if executor is None else None,
+                    "executor": None if runner.executor is None else
+                    type(runner.executor).__name__},
+        details=d, notes=tuple(notes),
+    )
