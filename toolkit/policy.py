@@ -4,7 +4,9 @@ A policy is anything that picks a product action from a product state, possibly 
 
 * an object with ``act(b, q)`` returning a model action (index or name), an
   :class:`~toolkit.product.EpsilonMove` or a product action index (``A + k`` for
-  ``ldba.epsilon_edges[k]``); the learner's policies are of this kind;
+  ``ldba.epsilon_edges[k]``); if it also has ``controller(product)`` returning a
+  :class:`Controller` (the learner's policies do: their executed policy has a progress
+  counter), that controller is used;
 * a plain function of the belief ``b -> action`` (:class:`BeliefPolicy`); it knows nothing of the
   LDBA, so its epsilon-moves are resolved by a rule (below);
 * a finite-state controller over observations (:class:`FiniteStateController`);
@@ -250,6 +252,15 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
             bf = bfn
             batch = lambda B, Q: bf(B)  # noqa: E731
         return Controller(product, None, act, None, by_verifier, batch, "belief policy")
+    make = getattr(policy, "controller", None)
+    if callable(make):
+        # A policy with memory of its own (the learner's progress counter) knows best how to
+        # run; its memoryless act(b, q) alone would not be the executed policy.
+        ctrl = make(product)
+        if not isinstance(ctrl, Controller) or ctrl.product is not product:
+            raise PolicyError(f"{type(policy).__name__}.controller(product) must return a "
+                              "Controller for that product")
+        return ctrl
     if hasattr(policy, "act"):
         check = getattr(policy, "check", None)
         if callable(check):

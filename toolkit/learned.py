@@ -1,0 +1,561 @@
+"""The policy the constrained learner returns: ``act(b, q)``, a tracking controller, save/load.
+
+A :class:`LearnedPolicy` holds what Algorithm 1 returns, in the corrected form of
+``docs/corrections.md``:
+
+* ``Q_r`` as alpha vectors ``Theta_{q, a}`` (paper, eq. "piecewise linear"), each tagged with the
+  automaton state ``q``, the product action ``a`` and the label ``L(b)`` of the belief where it was
+  computed (section 4: a vector is valid only in its own label region);
+* the recorded product beliefs (the nodes of the sampled belief graph) with their ``Q_r`` and
+  ``Q_p`` values per product action and the "attractor" action of the ``Q_p`` analysis.
+
+The action at ``(b, q)`` is lexicographic (section 6): ``A_safe(b, q) = {a : Q_p(b, q, a) >=
+max_a' Q_p(b, q, a') - tau}`` (section 3; never empty), then the ``Q_r``-greedy action among them.
+At a recorded belief the node's own values are used; elsewhere ``Q_r`` comes from the tagged
+vectors and ``Q_p`` from the nearest recorded belief with the same ``q`` and label.
+
+Progress (section 3): a value-preserving action may loop forever without visiting an accepting
+state. The executed policy therefore counts the steps since the last accepting automaton state
+and, after ``patience`` steps, plays the attractor action (the ``max_buchi`` strategy, which
+reaches and revisits accepting states with the maximal probability) until an accepting state is
+visited. :meth:`LearnedPolicy.controller` is that policy as a :class:`toolkit.policy.Controller`
+(memory: the step counter and the tracked ``(b, q)``) -- the object the verifier must judge.
+``act(b, q)`` alone is the memoryless greedy part (``steps_since_accepting`` selects the switch).
+
+Files: :meth:`LearnedPolicy.save` writes ``name.json`` (versioned metadata, checked on load) and
+``name.npz`` beside it; :func:`load_policy` reads them back and checks the model's name, sizes
+and state/action/observation names and the automaton (formula text and transition table) against
+the product or model given, raising :class:`toolkit.policy.PolicyError` on any mismatch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Hashable
+from functools import cached_property
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+
+from toolkit.errors import ModelError, ZeroProbabilityObservation
+from toolkit.model import POMDP
+from toolkit.policy import AlphaVectorPolicy, Controller, PolicyError
+from toolkit.product import SINK, EpsilonMove, Product
+
+FORMAT = "iltl-learned-policy"
+VERSION = 1
+#: Beliefs are merged into one recorded node when equal after rounding to this many decimals.
+KEY_DECIMALS = 9
+#: Q_r values within this relative distance are ties (broken toward the attractor action).
+TIE = 1e-9
+
+
+def belief_key(b: np.ndarray, q: int, decimals: int = KEY_DECIMALS) -> tuple[int, bytes]:
+    """The key under which the sampled belief graph merges product states ``(b, q)``: equal
+    after rounding to ``decimals`` decimals."""
+    r = np.round(np.asarray(b, dtype=float), decimals) + 0.0  # +0.0: no negative zeros
+    return int(q), r.tobytes()
+
+
+def ldba_fingerprint(product: Product) -> dict[str, Any]:
+    """What identifies the product's automaton: sizes, acceptance and a hash of its transitions."""
+    ldba = product.ldba
+    h = hashlib.sha256()
+    n_letters = 1 << ldba.n_aps
+    if ldba.n_aps <= 16:
+        letters = np.arange(n_letters, dtype=np.int64)
+        for q in range(ldba.n_states):
+            h.update(ldba.step_batch(np.full(n_letters, q), letters).tobytes())
+    h.update(repr(sorted(ldba.accepting)).encode())
+    h.update(repr(list(ldba.epsilon_edges)).encode())
+    h.update(repr(int(ldba.initial)).encode())
+    return {
+        "formula": str(ldba.name),
+        "aps": [str(a) for a in ldba.aps],
+        "n_states": int(ldba.n_states),
+        "initial": int(ldba.initial),
+        "accepting": sorted(int(q) for q in ldba.accepting),
+        "epsilon_edges": [[int(q), int(t)] for q, t in ldba.epsilon_edges],
+        "transitions_sha256": h.hexdigest(),
+    }
+
+
+def model_fingerprint(model: POMDP) -> dict[str, Any]:
+    return {
+        "name": model.name,
+        "n_states": model.n_states,
+        "n_actions": model.n_actions,
+        "n_observations": model.n_observations,
+        "states": list(model.states),
+        "actions": list(model.actions),
+        "observations": list(model.observations),
+        "discount": model.discount,
+    }
+
+
+def is_trivial(product: Product) -> bool:
+    """Whether the constraint is trivial (formula ``true``): one accepting state that every letter
+    keeps, and no epsilon-edges. ``Q_r`` then does not depend on ``q`` (corrections, section 4)."""
+    ldba = product.ldba
+    if ldba.n_states != 1 or 0 not in ldba.accepting or ldba.epsilon_edges:
+        return False
+    n = 1 << ldba.n_aps
+    if ldba.n_aps > 16:
+        return False
+    return bool(np.all(ldba.step_batch(np.zeros(n, dtype=np.int64), np.arange(n)) == 0))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LearnedPolicy:
+    """A lexicographic (satisfaction first, reward second) policy on a product belief MDP.
+
+    Arrays: ``alphas`` ``(K, S)`` with tags ``alpha_q``, ``alpha_action`` (product action),
+    ``alpha_label`` (letter of ``L(b)``); recorded nodes ``node_beliefs`` ``(N, S)``, ``node_q``,
+    ``node_qr`` and ``node_qp`` ``(N, n_product_actions)`` (``-inf`` / ``nan`` where an action was
+    not evaluated), ``node_attractor`` ``(N,)`` (``-1``: none). ``qp`` names the ``Q_p`` method;
+    ``literal_paper_rules`` switches to the paper's ``A_safe = {Q_p = 1}`` without progress (only
+    so tests can show it fails). ``Q_r`` values within ``tie`` (absolute; the learner sets it
+    from its precision) or a relative :data:`TIE` of the best are ties, broken toward the
+    attractor action. Beliefs equal after rounding to ``merge_decimals`` decimals are one
+    recorded node.
+    """
+
+    product: Product
+    alphas: np.ndarray
+    alpha_q: np.ndarray
+    alpha_action: np.ndarray
+    alpha_label: np.ndarray
+    node_beliefs: np.ndarray
+    node_q: np.ndarray
+    node_qr: np.ndarray
+    node_qp: np.ndarray
+    node_attractor: np.ndarray
+    qp: str = "exact"
+    tau: float = 1e-6
+    patience: int = 200
+    unconstrained: bool = False
+    literal_paper_rules: bool = False
+    tie: float = 0.0
+    merge_decimals: int = KEY_DECIMALS
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        S = self.product.model.n_states
+        nA = self.product.n_actions
+        al = np.asarray(self.alphas, dtype=float).reshape(-1, S)
+        for name, arr in (("alpha_q", self.alpha_q), ("alpha_action", self.alpha_action),
+                          ("alpha_label", self.alpha_label)):
+            if np.asarray(arr).shape != (al.shape[0],):
+                raise PolicyError(f"{name} must have one entry per alpha vector ({al.shape[0]})")
+        nb = np.asarray(self.node_beliefs, dtype=float).reshape(-1, S)
+        N = nb.shape[0]
+        for name, arr, shape in (("node_q", self.node_q, (N,)),
+                                 ("node_qr", self.node_qr, (N, nA)),
+                                 ("node_qp", self.node_qp, (N, nA)),
+                                 ("node_attractor", self.node_attractor, (N,))):
+            if np.asarray(arr).shape != shape:
+                raise PolicyError(f"{name} has shape {np.asarray(arr).shape}, expected {shape}")
+        object.__setattr__(self, "alphas", al)
+        object.__setattr__(self, "node_beliefs", nb)
+        for name in ("alpha_q", "alpha_action", "alpha_label", "node_q", "node_attractor"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.int64))
+        for name in ("node_qr", "node_qp"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        if al.shape[0] and (self.alpha_action.min() < 0 or self.alpha_action.max() >= nA):
+            raise PolicyError(f"alpha vector actions must lie in 0..{nA - 1}")
+
+    # -- lookup --------------------------------------------------------------------------------
+
+    @cached_property
+    def _index(self) -> dict[tuple[int, bytes], int]:
+        return {belief_key(b, q, self.merge_decimals): i for i, (b, q) in enumerate(
+            zip(self.node_beliefs, self.node_q, strict=True))}
+
+    @cached_property
+    def _node_letters(self) -> np.ndarray:
+        if self.node_beliefs.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64)
+        return self.product.letters(self.node_beliefs)
+
+    def node_of(self, b: np.ndarray, q: int) -> int | None:
+        """The recorded node of ``(b, q)`` (after rounding), or None."""
+        return self._index.get(belief_key(b, q, self.merge_decimals))
+
+    def _vector_values(self, b: np.ndarray, q: int, letter: int) -> np.ndarray:
+        """``Q_r(b, q, a)`` for every product action from the vectors tagged ``(q, a, L(b))``."""
+        out = np.full(self.product.n_actions, -np.inf)
+        sel = (self.alpha_q == q) & (self.alpha_label == letter)
+        if self.unconstrained:
+            sel = np.ones(self.alphas.shape[0], dtype=bool)
+        if sel.any():
+            np.maximum.at(out, self.alpha_action[sel], self.alphas[sel] @ b)
+        return out
+
+    def _nearest(self, b: np.ndarray, q: int, letter: int) -> int | None:
+        same = self.node_q == q
+        if not same.any():
+            return None
+        lab = same & (self._node_letters == letter)
+        cand = np.flatnonzero(lab if lab.any() else same)
+        d = ((self.node_beliefs[cand] - b) ** 2).sum(axis=1)
+        return int(cand[int(np.argmin(d))])
+
+    def values(self, b: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """``(Q_r, Q_p, attractor)`` at ``(b, q)`` over all product actions (see module doc)."""
+        b = np.asarray(b, dtype=float)
+        if b.shape != (self.product.model.n_states,):
+            raise ModelError(
+                f"a belief must have shape ({self.product.model.n_states},), got {b.shape}")
+        q = int(q)
+        nA = self.product.n_actions
+        if self.unconstrained:
+            qr = self._vector_values(b, q, 0)
+            qp = np.where(np.arange(nA) < self.product.n_model_actions, 1.0, np.nan)
+            return qr, qp, -1
+        node = self.node_of(b, q)
+        if node is not None:
+            return self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
+        letter = int(self.product.letters(b[None, :])[0])
+        qr = self._vector_values(b, q, letter)
+        near = self._nearest(b, q, letter)
+        if near is None:
+            qp = np.where(np.isfinite(qr), 0.0, np.nan)
+            return qr, qp, -1
+        qr = np.where(np.isfinite(qr), qr, self.node_qr[near])
+        return qr, self.node_qp[near], int(self.node_attractor[near])
+
+    def safe_actions(self, qp: np.ndarray, q: int) -> np.ndarray:
+        """``A_safe`` as a mask over product actions (never empty among the enabled ones)."""
+        enabled = np.zeros(qp.shape[0], dtype=bool)
+        enabled[list(self.product.enabled_actions(q))] = True
+        known = enabled & ~np.isnan(qp)
+        if not known.any():
+            return enabled
+        best = float(np.max(qp[known]))
+        if self.literal_paper_rules:
+            safe = known & (qp >= 1.0 - 1e-12)
+        else:
+            safe = known & (qp >= best - self.tau)
+        return safe if safe.any() else known
+
+    def choose(self, b: np.ndarray, q: int, steps_since_accepting: int = 0) -> int:
+        """The product action index at ``(b, q)`` (see :meth:`act`)."""
+        qr, qp, attractor = self.values(b, q)
+        safe = self.safe_actions(qp, q)
+        use_progress = not self.literal_paper_rules and not self.unconstrained
+        if use_progress and attractor >= 0 and steps_since_accepting >= self.patience:
+            return attractor
+        cand = np.flatnonzero(safe)
+        vals = qr[cand]
+        if not np.isfinite(vals).any():
+            return attractor if (use_progress and attractor >= 0) else int(cand[0])
+        best = float(np.max(vals))
+        top = cand[vals >= best - max(self.tie, TIE * max(1.0, abs(best)))]
+        if use_progress and attractor in top:
+            return attractor  # ties go to the action that makes progress
+        return int(top[0])
+
+    def act(self, b: np.ndarray, q: int, steps_since_accepting: int = 0) -> int | EpsilonMove:
+        """A model action index, or an :class:`~toolkit.product.EpsilonMove`, at ``(b, q)``.
+
+        Lexicographic: ``A_safe`` first, then the best ``Q_r``; after ``steps_since_accepting
+        >= patience`` the attractor action (progress). :meth:`controller` counts the steps.
+        """
+        a = self.choose(b, q, steps_since_accepting)
+        A = self.product.n_model_actions
+        if a >= A:
+            return EpsilonMove(self.product.epsilon_actions[a - A][1])
+        return a
+
+    def check(self, product: Product) -> None:
+        """Raise :class:`PolicyError` unless ``product`` has this policy's model and automaton."""
+        _check_meta(self.meta(), product)
+
+    # -- execution -----------------------------------------------------------------------------
+
+    def controller(self, product: Product | None = None, *, patience: int | None = None,
+                   filter_model: POMDP | None = None) -> Controller:
+        """The executed policy (with progress) as a :class:`~toolkit.policy.Controller`.
+
+        Memory is ``(steps since an accepting automaton state, tracked q, tracked belief)``; the
+        tracked pair follows the Bayes filter of ``filter_model`` (default: the product's model)
+        so that ``next_memory`` knows whether the next automaton state is accepting.
+        """
+        prod = product or self.product
+        if product is not None:
+            self.check(product)
+        k = self.patience if patience is None else int(patience)
+        filt = filter_model or prod.model
+        from toolkit.belief import update
+        A = prod.n_model_actions
+        progress = not self.literal_paper_rules and not self.unconstrained
+
+        def start() -> Hashable:
+            b0 = (np.round(np.asarray(prod.initial_belief, float), KEY_DECIMALS) + 0.0).tobytes()
+            return (0, int(prod.initial_state), b0)
+
+        pol = dataclasses.replace(self, patience=k) if k != self.patience else self
+        # the choice depends on (b, q) and on whether the counter reached the patience only;
+        # the tracked (q, b) update does not depend on the counter: both are memoised
+        chosen: dict[tuple[Any, ...], int] = {}
+        moved: dict[tuple[Any, ...], tuple[int, bytes]] = {}
+
+        def act(b: np.ndarray, q: int, m: Hashable) -> int:
+            c = 0 if not progress or bool(prod.is_accepting(q)) else int(m[0])  # type: ignore[index]
+            key = (*belief_key(b, q), c >= k)
+            a = chosen.get(key)
+            if a is None:
+                a = chosen[key] = pol.choose(b, q, c)
+            return a
+
+        def nxt(m: Hashable, a: int, o: int) -> Hashable:
+            c, q, bb = cast(tuple[int, int, bytes], m)
+            key = (q, bb, a, o)
+            out = moved.get(key)
+            if out is None:
+                b = np.frombuffer(bb, dtype=np.float64)
+                if a >= A:
+                    q2, b2 = prod.epsilon_actions[a - A][1], b
+                else:
+                    q2 = int(prod.automaton_step(q, b[None, :])[0]) if q != SINK else SINK
+                    try:
+                        b2 = update(filt, b, a, o)
+                    except ZeroProbabilityObservation:
+                        b2 = b
+                out = moved[key] = (int(q2), (np.round(b2, KEY_DECIMALS) + 0.0).tobytes())
+            q2 = out[0]
+            c2 = 0 if bool(prod.is_accepting(q2)) else min(int(c) + 1, k)
+            return (c2, *out)
+
+        return Controller(prod, start() if progress else None, act, nxt if progress else None,
+                          False, None, f"learned policy (patience {k})")
+
+    def tracker(self, filter_model: POMDP | None = None) -> TrackingController:
+        """A controller that tracks ``(b, q)`` from observations (for running in an environment)."""
+        return TrackingController(self, filter_model or self.product.model)
+
+    # -- unconstrained export ------------------------------------------------------------------
+
+    def to_alpha_policy(self) -> AlphaVectorPolicy:
+        """The ``Q_r`` vectors as an :class:`AlphaVectorPolicy` (SARSOP export); unconstrained
+        policies only (a constrained policy's choice depends on ``q`` and ``Q_p``)."""
+        if not self.unconstrained:
+            raise PolicyError("only an unconstrained policy (formula true) is a plain set of "
+                              "alpha vectors; save this one with save()")
+        return AlphaVectorPolicy(self.alphas, self.alpha_action)
+
+    @classmethod
+    def from_alpha_policy(cls, policy: AlphaVectorPolicy, product: Product,
+                          info: dict[str, Any] | None = None) -> LearnedPolicy:
+        """An unconstrained learned policy from alpha vectors (e.g. a SARSOP ``.policy``)."""
+        policy.check(product.model)
+        if not is_trivial(product):
+            raise PolicyError("alpha vectors alone make a policy only for the trivial "
+                              "constraint (formula true)")
+        K, S = policy.alphas.shape
+        nA = product.n_actions
+        return cls(product, policy.alphas, np.zeros(K, np.int64), policy.actions,
+                   np.zeros(K, np.int64), np.zeros((0, S)), np.zeros(0, np.int64),
+                   np.zeros((0, nA)), np.zeros((0, nA)), np.zeros(0, np.int64),
+                   qp="none", tau=0.0, patience=0, unconstrained=True, info=dict(info or {}))
+
+    # -- files ---------------------------------------------------------------------------------
+
+    def meta(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "model": model_fingerprint(self.product.model),
+            "ldba": ldba_fingerprint(self.product),
+            "qp": self.qp,
+            "tau": self.tau,
+            "patience": self.patience,
+            "unconstrained": self.unconstrained,
+            "literal_paper_rules": self.literal_paper_rules,
+            "tie": self.tie,
+            "merge_decimals": self.merge_decimals,
+            "info": _jsonable(self.info),
+        }
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``path`` (JSON, ``.json`` added if missing) and the ``.npz`` beside it."""
+        from toolkit.fileio import atomic_write_text
+
+        p = Path(path)
+        if p.suffix != ".json":
+            p = p.with_name(p.name + ".json")
+        npz = p.with_suffix(".npz")
+        meta = self.meta()
+        meta["arrays"] = npz.name
+        tmp = npz.with_name(npz.name + ".tmp.npz")
+        np.savez_compressed(
+            tmp, alphas=self.alphas, alpha_q=self.alpha_q, alpha_action=self.alpha_action,
+            alpha_label=self.alpha_label, node_beliefs=self.node_beliefs, node_q=self.node_q,
+            node_qr=self.node_qr, node_qp=self.node_qp, node_attractor=self.node_attractor,
+        )
+        tmp.replace(npz)
+        atomic_write_text(p, json.dumps(meta, indent=1, allow_nan=True) + "\n")
+        return p, npz
+
+
+@dataclasses.dataclass(eq=False)
+class TrackingController:
+    """Runs a :class:`LearnedPolicy` from observations: tracks ``(b, q)`` and the progress counter.
+
+    ``act()`` returns the next *model* action (epsilon-moves chosen by the policy are applied to
+    ``q`` on the spot, since they take no time); ``observe(o)`` updates the belief with the Bayes
+    filter of ``filter_model`` and ``q`` with ``delta(q, L(b))``. ``reset()`` starts at
+    ``(p0, q0)``.
+    """
+
+    policy: LearnedPolicy
+    filter_model: POMDP
+    belief: np.ndarray = dataclasses.field(init=False)
+    q: int = dataclasses.field(init=False)
+    steps_since_accepting: int = dataclasses.field(init=False)
+    last_action: int | None = dataclasses.field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        prod = self.policy.product
+        self.belief = np.asarray(self.filter_model.p0, dtype=float).copy()
+        self.q = int(prod.initial_state)
+        self.steps_since_accepting = 0
+        self.last_action = None
+
+    def act(self) -> int:
+        prod = self.policy.product
+        A = prod.n_model_actions
+        for _ in range(prod.ldba.n_states + 1):  # epsilon-edges go Q_I -> Q_A: no cycles
+            if prod.is_accepting(self.q):
+                self.steps_since_accepting = 0
+            a = self.policy.choose(self.belief, self.q, self.steps_since_accepting)
+            if a < A:
+                self.last_action = a
+                return a
+            self.q = prod.epsilon_actions[a - A][1]
+        raise PolicyError("the policy keeps choosing epsilon-moves")
+
+    def observe(self, observation: int) -> None:
+        from toolkit.belief import update
+
+        if self.last_action is None:
+            raise PolicyError("observe() needs an act() before it")
+        prod = self.policy.product
+        if self.q != SINK:
+            self.q = int(prod.automaton_step(self.q, self.belief[None, :])[0])
+        self.belief = update(self.filter_model, self.belief, self.last_action, int(observation))
+        self.steps_since_accepting = 0 if prod.is_accepting(self.q) else min(
+            self.steps_since_accepting + 1, self.policy.patience)
+        self.last_action = None
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, str | int | float | bool) or x is None:
+        return x
+    return str(x)
+
+
+def _check_meta(meta: dict[str, Any], product: Product, where: str = "") -> None:
+    pre = f"{where}: " if where else ""
+    want_m, have_m = meta.get("model", {}), model_fingerprint(product.model)
+    for key in ("n_states", "n_actions", "n_observations", "states", "actions", "observations",
+                "name"):
+        if want_m.get(key) != have_m[key]:
+            raise PolicyError(
+                f"{pre}the policy was learned for a model with {key} = "
+                f"{_short(want_m.get(key))}, but this model has {_short(have_m[key])}")
+    want_l, have_l = meta.get("ldba", {}), ldba_fingerprint(product)
+    for key in ("formula", "aps", "n_states", "initial", "accepting", "epsilon_edges",
+                "transitions_sha256"):
+        if want_l.get(key) != have_l[key]:
+            raise PolicyError(
+                f"{pre}the policy was learned for another formula or automaton ({key}: "
+                f"{_short(want_l.get(key))} vs {_short(have_l[key])})")
+
+
+def _short(x: Any) -> str:
+    s = repr(x)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedPolicy:
+    """Read a policy written by :meth:`LearnedPolicy.save` and check it against the product.
+
+    Given a :class:`~toolkit.model.POMDP` instead of a product, the stored formula is translated
+    again and the resulting automaton must match the stored one. Mismatches raise
+    :class:`~toolkit.policy.PolicyError` with one line naming the field.
+    """
+    p = Path(path)
+    if p.suffix != ".json" and not p.exists():
+        p = p.with_name(p.name + ".json")
+    try:
+        meta = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise PolicyError(f"{p}: cannot read: {e.strerror}") from e
+    except json.JSONDecodeError as e:
+        raise PolicyError(f"{p}: not a learned-policy file (JSON: {e.msg}, line {e.lineno})")\
+            from e
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise PolicyError(f"{p}: not a learned-policy file (format is not {FORMAT!r})")
+    if meta.get("version") != VERSION:
+        raise PolicyError(f"{p}: learned-policy version {meta.get('version')!r}; this toolkit "
+                          f"reads version {VERSION}")
+    if isinstance(product_or_model, Product):
+        prod = product_or_model
+    elif isinstance(product_or_model, POMDP):
+        from automata.translator import translate
+        from toolkit.product import product
+
+        prod = product(product_or_model, translate(meta.get("ldba", {}).get("formula", "")))
+    else:
+        raise PolicyError(f"load_policy needs a Product or a POMDP, got "
+                          f"{type(product_or_model).__name__}")
+    _check_meta(meta, prod, str(p))
+    npz = p.with_name(str(meta.get("arrays", p.with_suffix(".npz").name)))
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise PolicyError(f"{npz}: cannot read the policy's arrays: {e}") from e
+    need = ("alphas", "alpha_q", "alpha_action", "alpha_label", "node_beliefs", "node_q",
+            "node_qr", "node_qp", "node_attractor")
+    missing = [k for k in need if k not in arrays]
+    if missing:
+        raise PolicyError(f"{npz}: missing arrays {', '.join(missing)}")
+    return LearnedPolicy(
+        prod, arrays["alphas"], arrays["alpha_q"], arrays["alpha_action"], arrays["alpha_label"],
+        arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"], arrays["node_qp"],
+        arrays["node_attractor"], qp=str(meta["qp"]), tau=float(meta["tau"]),
+        patience=int(meta["patience"]), unconstrained=bool(meta["unconstrained"]),
+        literal_paper_rules=bool(meta.get("literal_paper_rules", False)),
+        tie=float(meta.get("tie", 0.0)),
+        merge_decimals=int(meta.get("merge_decimals", KEY_DECIMALS)),
+        info=dict(meta.get("info", {})),
+    )
+
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "LearnedPolicy",
+    "TrackingController",
+    "belief_key",
+    "is_trivial",
+    "ldba_fingerprint",
+    "load_policy",
+    "model_fingerprint",
+]

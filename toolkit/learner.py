@@ -1,0 +1,863 @@
+"""The constrained learner of the paper's Algorithm 1, with the corrections of
+``docs/corrections.md`` (sections 3 to 6).
+
+It learns, on the product belief MDP of a POMDP and the LDBA of an iLTL formula,
+
+* ``Q_p`` -- the maximal probability of the Büchi condition ``G F B x`` -- either by **exact
+  analysis of the sampled belief graph** (``qp="exact"``: the recorded product beliefs as the
+  states of a finite MDP, accepting maximal end components, then maximal reachability; through
+  :func:`verification.mdp.max_buchi`) or by the **two-discount scheme** of Bozkurt et al.
+  (``qp="two-discount"``: reward ``1 - gamma_B`` and discount ``gamma_B`` on accepting steps,
+  ``0`` and ``gamma`` elsewhere, solved on the same graph by policy iteration);
+* ``Q_r`` -- discounted reward -- as alpha vectors ``Theta_{q, a}`` (eq. "piecewise linear"),
+  tagged with the label region ``L(b)`` they were computed in (section 4), updated by the
+  sample-based backup (eq. "theta update", in its back-projected form below) or, with
+  ``mode="model-based"``, by the exact-expectation backup (the ``n -> infinity`` limit:
+  point-based value iteration on the recorded beliefs);
+* the lexicographic policy (section 6): ``A_safe(b, q) = {a : Q_p >= max Q_p - tau}`` (never
+  empty), ``Q_r``-greedy among ``A_safe``, and the progress mechanism of section 3 (after
+  ``patience`` steps without an accepting automaton state, the attractor action of the ``Q_p``
+  analysis until one is visited); see :mod:`toolkit.learned`.
+
+Algorithm 1, as implemented (one *iteration* = lines 9-16 for a batch of product beliefs):
+
+1. the visited product beliefs are the current one of a trajectory from ``(p0, q0)`` plus
+   restarts drawn uniformly from the recorded ones (line 16); a product belief seen for the first
+   time is expanded under every enabled action (its successors are recorded);
+2. at each, an action is chosen epsilon-greedily: with probability ``1 - epsilon`` the
+   lexicographic action (``A_safe`` first), otherwise uniformly among the enabled actions
+   (lines 10-11); the sample-based learner then draws ``n = samples`` more successors of that
+   pair through the simulator (line 12, :class:`toolkit.sampler.ProductSampler`), which update
+   the empirical law (eq. "empirical") and the record ``Xi`` of ``((b, q), a, (b', q'))``
+   (eq. "record", line 14);
+3. ``Q_p`` is recomputed on the sampled graph, then ``A_safe``; ``Q_r`` is swept by the backup
+   (line 15) over every recorded pair until its Bellman residual is below ``precision`` (at
+   most ``sweeps`` sweeps per iteration).
+
+The run stops when it has converged -- the Bellman residual on the recorded beliefs is below
+``precision``, ``A_safe`` and the attractor did not change for ``stable_iterations``
+iterations, and no unexpanded product belief is reachable from ``(p0, q0)`` under the policy's
+own actions -- or when ``max_iterations`` or ``max_seconds`` run out.
+
+The backup. The paper's eq. "theta update" adds ``r + (gamma/n) sum_i argmax_theta theta . b'_i``,
+whose product with ``b`` is *not* the value of eq. "qr update empirical" (the ``theta`` are
+evaluated at ``b'_i``, not at ``b``). The vector with the right value at ``b`` is the
+back-projection ``alpha = R_a + gamma sum_o (n_o / n) / P(o | b, a) * g_{a,o}`` with
+``g_{a,o}(s) = sum_s' T(s, s') Z(s', o) theta_o(s')`` (``T``, ``Z`` and ``P(o | b, a)`` of the
+Bayes filter's model): then ``alpha . b = b . R_a + (gamma/n) sum_i theta_i . b'_i`` exactly.
+With exact probabilities ``n_o / n = P(o | b, a)`` it is the point-based backup of PBVI. The
+successor's ``theta_o`` is the vector of the best action in ``A_safe`` at the successor's own
+recorded belief: a vector computed at one belief and evaluated at another of the same label may
+stand for a plan that leaves ``A_safe`` there, so values at recorded beliefs are taken from the
+vectors computed at them (node-local), and the tagged vector sets serve other beliefs.
+
+Epsilon-actions move ``q`` only: no reward and no discount (the belief sequence does not advance).
+``literal_paper_rules=True`` replaces ``Q_p`` by the paper's literal rules (``V_p = 1`` on
+accepting product states, i.e. reachability of ``B x``) and ``A_safe`` by ``{a : Q_p = 1}``,
+without progress; it exists **only** so that tests can show that these rules fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import Any, Literal, cast
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from toolkit.errors import ModelError
+from toolkit.learned import TIE, LearnedPolicy, belief_key, is_trivial
+from toolkit.product import Product
+from toolkit.sampler import ProductSampler
+
+log = logging.getLogger("iltl.learner")
+
+Mode = Literal["model-based", "sample-based"]
+QpMethod = Literal["exact", "two-discount"]
+Progress = Callable[[dict[str, Any]], None] | bool | None
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnResult:
+    """What :func:`learn` returns.
+
+    ``value`` and ``satisfaction`` are the learner's own estimates of ``V_r`` and ``V_p`` at
+    ``(p0, q0)`` (the verifier, not these numbers, judges the policy). ``records`` is ``|Xi|``
+    (recorded transitions, counting repeats), ``nodes`` the distinct recorded product beliefs,
+    ``alpha_vectors`` the vectors kept after pruning, ``filter_model`` ``"given"`` or
+    ``"estimated"``.
+    """
+
+    policy: LearnedPolicy
+    value: float
+    satisfaction: float
+    iterations: int
+    alpha_vectors: int
+    records: int
+    nodes: int
+    residual: float
+    seconds: float
+    converged: bool
+    mode: str
+    qp: str
+    filter_model: str
+    notes: tuple[str, ...] = ()
+    history: tuple[dict[str, Any], ...] = ()
+
+    def summary(self) -> str:
+        return (f"{self.mode} learner ({self.qp} Q_p, {self.filter_model} filter): value "
+                f"{self.value:.6g}, satisfaction {self.satisfaction:.6g}, {self.iterations} "
+                f"iterations, {self.nodes} beliefs, |Xi| = {self.records}, {self.alpha_vectors} "
+                f"alpha vectors, residual {self.residual:.3g}, {self.seconds:.2f} s"
+                + ("" if self.converged else " (not converged)"))
+
+
+# -- the sampled belief graph ----------------------------------------------------------------
+
+
+class _Graph:
+    """Recorded product beliefs (nodes), expanded pairs and their successor frequencies."""
+
+    def __init__(self, product: Product, decimals: int) -> None:
+        self.product = product
+        self.decimals = decimals
+        S = product.model.n_states
+        self.nA = product.n_actions
+        self.B = np.zeros((16, S))
+        self.q = np.zeros(16, dtype=np.int64)
+        self.n = 0
+        self.index: dict[tuple[int, bytes], int] = {}
+        self.pair_of = np.full((16, self.nA), -1, dtype=np.int64)
+        self.pair_node: list[int] = []
+        self.pair_action: list[int] = []
+        # per pair: (successor node, observation) -> [count, filter probability]; the
+        # observation is part of the key because merged beliefs can share a node
+        self.succ: list[dict[tuple[int, int], list[float]]] = []
+        self.records = 0
+        self.version = 0  # bumped on any change of nodes, pairs or counts
+
+    def add(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        ids = np.empty(B.shape[0], dtype=np.int64)
+        for k, (b, q) in enumerate(zip(B, Q, strict=True)):
+            key = belief_key(b, int(q), self.decimals)
+            i = self.index.get(key)
+            if i is None:
+                i = self.n
+                if i == self.B.shape[0]:
+                    self.B = np.concatenate([self.B, np.zeros_like(self.B)])
+                    self.q = np.concatenate([self.q, np.zeros_like(self.q)])
+                    self.pair_of = np.concatenate(
+                        [self.pair_of, np.full_like(self.pair_of, -1)])
+                self.B[i] = np.round(b, 15)
+                self.q[i] = int(q)
+                self.index[key] = i
+                self.n += 1
+                self.version += 1
+            ids[k] = i
+        return ids
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pair_node)
+
+    def pair(self, node: int, action: int) -> int:
+        p = int(self.pair_of[node, action])
+        if p < 0:
+            p = self.n_pairs
+            self.pair_of[node, action] = p
+            self.pair_node.append(int(node))
+            self.pair_action.append(int(action))
+            self.succ.append({})
+            self.version += 1
+        return p
+
+    def expanded(self, node: int) -> bool:
+        return bool((self.pair_of[node] >= 0).any())
+
+    def record(self, pairs: np.ndarray, succ: np.ndarray, counts: np.ndarray,
+               fprob: np.ndarray, obs: np.ndarray, exact: bool) -> None:
+        for p, j, c, f, o in zip(pairs, succ, counts, fprob, obs, strict=True):
+            d = self.succ[int(p)]
+            if exact:
+                d[(int(j), int(o))] = [float(c), float(f)]
+            else:
+                e = d.setdefault((int(j), int(o)), [0.0, float(f)])
+                e[0] += float(c)
+        self.records += int(round(float(np.sum(counts)))) if not exact else len(pairs)
+        self.version += 1
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """Flattened successors: pair, successor node, weight (frequency), filter probability
+        ``P(o | b, a)``, observation."""
+        P, J, W, F, Ob = [], [], [], [], []
+        for p, d in enumerate(self.succ):
+            if not d:
+                continue
+            tot = sum(v[0] for v in d.values())
+            for (j, o), (c, f) in d.items():
+                P.append(p)
+                J.append(j)
+                W.append(c / tot)
+                F.append(f)
+                Ob.append(o)
+        return (np.asarray(P, dtype=np.int64), np.asarray(J, dtype=np.int64),
+                np.asarray(W, dtype=float), np.asarray(F, dtype=float),
+                np.asarray(Ob, dtype=np.int64))
+
+
+# -- Q_p on the sampled graph ----------------------------------------------------------------
+
+
+def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
+               optimistic: bool,
+               proxy: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The sampled graph as a :class:`verification.mdp.FiniteMDP` with one extra absorbing state
+    standing for the unexpanded beliefs: accepting while exploring (``optimistic``, so that the
+    greedy policy is drawn to what it does not know yet), non-accepting for the final values.
+    With ``proxy``, an unexpanded belief moves to its proxy (the nearest expanded belief) instead.
+    Returns ``(mdp, choice_of_pair, pair_of_choice)``."""
+    from verification.mdp import FiniteMDP
+
+    N = g.n
+    P, J, W = arrs[0], arrs[1], arrs[2]
+    pair_node = np.asarray(g.pair_node, dtype=np.int64)
+    pair_action = np.asarray(g.pair_action, dtype=np.int64)
+    order = np.lexsort((pair_action, pair_node))
+    counts = np.bincount(pair_node, minlength=N)
+    frontier = np.flatnonzero(counts == 0)
+    n_ch_node = np.maximum(counts, 1)
+    row_start = np.concatenate([[0], np.cumsum(np.append(n_ch_node, 1))]).astype(np.int64)
+    choice_of_pair = np.empty(g.n_pairs, dtype=np.int64)
+    # choices of node i: its pairs in action order, at row_start[i] ...
+    pos = row_start[pair_node[order]] + (np.arange(order.size) - np.concatenate(
+        [[0], np.cumsum(counts)])[pair_node[order]])
+    choice_of_pair[order] = pos
+    n_choices = int(row_start[-1])
+    rows = np.concatenate([choice_of_pair[P], row_start[frontier], [n_choices - 1]])
+    fr_to = np.full(frontier.size, N)
+    if proxy is not None:
+        fr_to = np.where(proxy[frontier] >= 0, proxy[frontier], N)
+    cols = np.concatenate([J, fr_to, [N]])
+    vals = np.concatenate([W, np.ones(frontier.size), [1.0]])
+    T = sp.csr_array((vals, (rows, cols)), shape=(n_choices, N + 1))
+    T.sum_duplicates()
+    labels = np.full(n_choices, -1, dtype=np.int64)
+    labels[choice_of_pair] = pair_action
+    pair_of_choice = np.full(n_choices, -1, dtype=np.int64)
+    pair_of_choice[choice_of_pair] = np.arange(g.n_pairs)
+    acc = np.append(np.asarray(g.product.is_accepting(g.q[:N]), dtype=bool), optimistic)
+    return FiniteMDP(T, row_start, acc, labels), choice_of_pair, pair_of_choice
+
+
+def _two_discount(mdp: Any, gamma: float, gamma_b: float,
+                  max_iterations: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Bozkurt et al.'s two-discount values on a finite MDP, by policy iteration (exact solves).
+
+    Returns ``(V, Q)`` over states and choices."""
+    n = mdp.n_states
+    T = mdp.transitions
+    cs = mdp.choice_state
+    acc = mdp.accepting[cs]
+    r = np.where(acc, 1.0 - gamma_b, 0.0)
+    d = np.where(acc, gamma_b, gamma)
+    rs = mdp.row_start
+    choice = rs[:-1].copy()
+    V = np.zeros(n)
+    for _ in range(max_iterations):
+        Pp = T[choice]
+        A = sp.eye(n, format="csc") - sp.diags_array(d[choice]) @ Pp
+        V = spla.spsolve(sp.csc_matrix(A), r[choice])
+        Q = r + d * (T @ V)
+        best = np.maximum.reduceat(Q, rs[:-1])
+        # switch only on a clear improvement, to the first best choice
+        new = choice.copy()
+        improve = best > Q[choice] + 1e-12
+        if not improve.any():
+            break
+        isbest = Q >= best[cs] - 1e-12
+        first = np.full(n, -1, dtype=np.int64)
+        idx = np.flatnonzero(isbest)[::-1]
+        first[cs[idx]] = idx
+        new[improve] = first[improve]
+        choice = new
+    return np.asarray(V), np.asarray(r + d * (T @ V))
+
+
+# -- the learner -----------------------------------------------------------------------------
+
+
+class _Learner:
+    def __init__(self, product: Product, *, mode: str, qp: str, filter_model: str, samples: int,
+                 tau: float, epsilon: float, gamma_p: float, gamma_b: float, patience: int,
+                 literal: bool, rng: np.random.Generator, prior: float,
+                 estimate_samples: int, merge_decimals: int) -> None:
+        self.product = product
+        self.mode = mode
+        self.qp = qp
+        self.samples = samples
+        self.tau = tau
+        self.epsilon = epsilon
+        self.gamma_p = gamma_p
+        self.gamma_b = gamma_b
+        self.patience = patience
+        self.literal = literal
+        self.rng = rng
+        self.sampler = ProductSampler(product, filter_model=filter_model, rng=rng, prior=prior,
+                                      samples_per_pair=estimate_samples)
+        self.f = self.sampler.filter
+        self.g = _Graph(product, merge_decimals)
+        self.A = product.n_model_actions
+        self.nA = product.n_actions
+        self.gamma = float(self.f.discount)
+        self.lb = float(np.min(self.f.R)) / (1.0 - self.gamma)
+        self.ub = float(np.max(self.f.R)) / (1.0 - self.gamma)
+        self.tie = 0.0  # set by learn() from the precision
+        self._plan_cache: tuple[Any, ...] = ()
+        self._plan_version = -1
+        self.optimistic = True  # unexpanded beliefs: best case while exploring, worst at the end
+        self.use_proxy = False  # ... or, after a run cut short, valued like their nearest belief
+        self.proxy = np.zeros(0, dtype=np.int64)
+        self.vec = np.zeros((0, product.model.n_states))
+        self.qp_pair = np.zeros(0)
+        self.attractor = np.zeros(0, dtype=np.int64)
+        self.safe = np.zeros((0, self.nA), dtype=bool)
+        self.vp = np.zeros(0)
+        self._arrs: tuple[np.ndarray, ...] | None = None
+        self._arrs_version = -1
+
+    # -- expansion -----------------------------------------------------------------------------
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        if self._arrs is None or self._arrs_version != self.g.version:
+            self._arrs = self.g.arrays()
+            self._arrs_version = self.g.version
+        return self._arrs
+
+    def sample_pairs(self, nodes: np.ndarray, actions: np.ndarray) -> None:
+        """Expand (node, action) pairs: exact successors (model-based, once) or ``samples``
+        simulator draws (sample-based, accumulating)."""
+        g = self.g
+        for a in np.unique(actions):
+            sel = nodes[actions == a]
+            if self.mode == "model-based" or a >= self.A:
+                sel = np.array([i for i in sel if g.pair_of[i, a] < 0
+                                or not g.succ[g.pair_of[i, a]]], dtype=np.int64)
+                if sel.size == 0:
+                    continue
+                out = (self.sampler.exact(g.B[sel], g.q[sel], int(a)) if a < self.A else
+                       self.sampler.sample(g.B[sel], g.q[sel], int(a), 1, self.rng))
+                exact = True
+            else:
+                out = self.sampler.sample(g.B[sel], g.q[sel], int(a), self.samples, self.rng)
+                exact = False
+            pairs = np.array([g.pair(int(i), int(a)) for i in sel], dtype=np.int64)
+            succ = g.add(out.beliefs, out.states)
+            g.record(pairs[out.pair], succ, out.counts if not exact else out.probabilities,
+                     out.filter_probabilities, out.observations, exact)
+
+    def expand_nodes(self, nodes: np.ndarray) -> None:
+        """First visit of product beliefs: every enabled action."""
+        nodes = np.array([i for i in np.unique(nodes) if not self.g.expanded(int(i))],
+                         dtype=np.int64)
+        if nodes.size == 0:
+            return
+        ns, acts = [], []
+        for i in nodes:
+            for a in self.product.enabled_actions(int(self.g.q[i])):
+                ns.append(int(i))
+                acts.append(int(a))
+        self.sample_pairs(np.asarray(ns, dtype=np.int64), np.asarray(acts, dtype=np.int64))
+
+    # -- Q_p --------------------------------------------------------------------------------
+
+    def update_qp(self) -> None:
+        from verification.mdp import max_buchi, max_reachability
+
+        g = self.g
+        arrs = self.arrays()
+        mdp, choice_of_pair, pair_of_choice = _graph_mdp(
+            g, arrs, self.optimistic, self.proxy if self.use_proxy else None)
+        N = g.n
+        if self.literal:
+            target = np.append(np.asarray(self.product.is_accepting(g.q[:N]), bool),
+                               self.optimistic)
+            V, choice = max_reachability(mdp, target)
+            Q = mdp.transitions @ V
+        elif self.qp == "exact":
+            V, choice = max_buchi(mdp)
+            Q = mdp.transitions @ V
+        else:
+            V, Q = _two_discount(mdp, self.gamma_p, self.gamma_b)
+            best = np.maximum.reduceat(Q, mdp.row_start[:-1])
+            cs = mdp.choice_state
+            idx = np.flatnonzero(Q >= best[cs] - 1e-12)[::-1]
+            choice = np.full(mdp.n_states, -1, dtype=np.int64)
+            choice[cs[idx]] = idx
+        self.vp = np.asarray(V[:N], dtype=float)
+        self.qp_pair = np.asarray(Q, dtype=float)[choice_of_pair]
+        att = np.asarray(mdp.choice_labels, dtype=np.int64)[np.asarray(choice[:N], np.int64)]
+        self.attractor = att
+        # A_safe over recorded pairs (never empty where something was expanded)
+        table = np.full((N, self.nA), np.nan)
+        pn = np.asarray(g.pair_node, dtype=np.int64)
+        pa = np.asarray(g.pair_action, dtype=np.int64)
+        table[pn, pa] = self.qp_pair
+        known = ~np.isnan(table)
+        best = np.where(known.any(axis=1), np.nanmax(np.where(known, table, -np.inf), axis=1),
+                        0.0)
+        if self.literal:
+            safe = known & (np.nan_to_num(table, nan=-1.0) >= 1.0 - 1e-12)
+        else:
+            safe = known & (np.nan_to_num(table, nan=-np.inf) >= best[:, None] - self.tau)
+        empty = ~safe.any(axis=1)
+        safe[empty] = known[empty]
+        self.safe = safe
+        self.qp_table = table
+
+    # -- Q_r --------------------------------------------------------------------------------
+
+    def qr_values(self) -> np.ndarray:
+        g = self.g
+        pn = np.asarray(g.pair_node, dtype=np.int64)
+        if self.vec.shape[0] < g.n_pairs:  # new pairs start at the pessimistic bound
+            add = np.full((g.n_pairs - self.vec.shape[0], self.vec.shape[1]), self.lb)
+            self.vec = np.concatenate([self.vec, add])
+        return np.einsum("ps,ps->p", self.vec, g.B[pn])
+
+    def greedy(self, qr_pair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The lexicographic action and its pair at every node (-1: unexpanded)."""
+        g = self.g
+        N = g.n
+        table = np.full((N, self.nA), -np.inf)
+        pn = np.asarray(g.pair_node, dtype=np.int64)
+        pa = np.asarray(g.pair_action, dtype=np.int64)
+        table[pn, pa] = qr_pair
+        masked = np.where(self.safe[:N], table, -np.inf)
+        best = masked.max(axis=1)
+        tol = np.maximum(self.tie, TIE * np.maximum(
+            1.0, np.abs(np.where(np.isfinite(best), best, 0.0))))
+        top = masked >= (best - tol)[:, None]
+        act = np.argmax(top, axis=1)
+        if not self.literal:
+            att = self.attractor[:N]
+            ok = att >= 0
+            use = np.zeros(N, dtype=bool)
+            use[ok] = top[np.flatnonzero(ok), att[ok]]
+            act = np.where(use, att, act)
+        act = np.where(np.isfinite(best), act, -1)
+        pair = np.where(act >= 0, g.pair_of[np.arange(N), np.maximum(act, 0)], -1)
+        return act, pair
+
+    def _plan(self) -> tuple[Any, ...]:
+        """Per-action gather/scatter structures of the backup, rebuilt when the graph changes."""
+        if self._plan_version == self.g.version:
+            return self._plan_cache
+        g = self.g
+        P, J, W, F, obs_of = self.arrays()
+        pa = np.asarray(g.pair_action, dtype=np.int64)
+        parts = []
+        done = np.zeros(g.n_pairs, dtype=bool)
+        for a in (np.unique(pa[P]) if P.size else []):
+            rows = np.flatnonzero(pa[P] == a)
+            pairs = P[rows]
+            done[pairs] = True
+            if a >= self.A:
+                parts.append((int(a), rows, pairs, None, None))
+                continue
+            zc = self.f.Z[a][:, obs_of[rows]].T  # (M, S'): Z(s', o) for each successor row
+            c = self.gamma * W[rows] / np.where(F[rows] > 0, F[rows], 1.0)
+            upair, local = np.unique(pairs, return_inverse=True)
+            M = sp.csr_array((c, (local, np.arange(rows.size))), shape=(upair.size, rows.size))
+            parts.append((int(a), rows, upair, zc, M))
+        self._plan_cache = (J, parts, done, np.asarray(g.pair_node, dtype=np.int64))
+        self._plan_version = g.version
+        return self._plan_cache
+
+    def sweep(self) -> float:
+        """One backup of every recorded pair (eq. "theta update", back-projected form)."""
+        qr_old = self.qr_values()
+        _, best_pair = self.greedy(qr_old)
+        J, parts, done, pn = self._plan()
+        bp = best_pair[J]
+        if self.use_proxy:
+            px = self.proxy[J]
+            bp = np.where((bp < 0) & (px >= 0), best_pair[np.maximum(px, 0)], bp)
+        succ_vec = np.where((bp >= 0)[:, None], self.vec[np.maximum(bp, 0)],
+                            self.ub if self.optimistic else self.lb)
+        new = self.vec.copy()
+        for a, rows, pairs, zc, M in parts:
+            if zc is None:  # epsilon: the successor's value, no reward, no discount
+                new[pairs] = succ_vec[rows]
+                continue
+            G = succ_vec[rows] * zc  # (M, S') in s' space
+            G = np.asarray(self.f.T[a] @ G.T).T  # back-projection to s space
+            new[pairs] = self.f.R[a][None, :] + np.asarray(M @ G)
+        self.vec = np.where(done[:, None], new, self.vec)
+        qr_new = np.einsum("ps,ps->p", self.vec, self.g.B[pn])
+        return float(np.max(np.abs(qr_new - qr_old))) if qr_new.size else 0.0
+
+    def compute_proxy(self) -> None:
+        """For every unexpanded node, the nearest expanded node (Euclidean distance) with the
+        same ``q``, preferring the same label; -1 where there is none."""
+        g = self.g
+        N = g.n
+        pn = np.asarray(g.pair_node, dtype=np.int64)
+        expanded = np.bincount(pn, minlength=N) > 0
+        proxy = np.where(expanded, np.arange(N), -1)
+        letters = g.product.letters(g.B[:N])
+        B = g.B[:N]
+        sq = np.einsum("ns,ns->n", B, B)
+        fr = np.flatnonzero(~expanded)
+        for q in np.unique(g.q[fr]):
+            cand = np.flatnonzero(expanded & (g.q[:N] == q))
+            if cand.size == 0:
+                continue
+            rows = fr[g.q[fr] == q]
+            for start in range(0, rows.size, 256):
+                r = rows[start:start + 256]
+                d = sq[r][:, None] + sq[cand][None, :] - 2.0 * (B[r] @ B[cand].T)
+                d = d + 10.0 * (letters[r][:, None] != letters[cand][None, :])
+                proxy[r] = cand[np.argmin(d, axis=1)]
+        self.proxy = proxy
+
+    # -- policy -------------------------------------------------------------------------------
+
+    def reachable_frontier(self, act: np.ndarray) -> np.ndarray:
+        """Unexpanded nodes reachable from the root under the policy's actions (greedy and
+        attractor)."""
+        g = self.g
+        P, J = self.arrays()[:2]
+        N = g.n
+        used = np.zeros(g.n_pairs, dtype=bool)
+        ok = act >= 0
+        used[g.pair_of[np.flatnonzero(ok), act[ok]]] = True
+        att = self.attractor[:N] if self.attractor.size == N else np.full(N, -1)
+        ok2 = att >= 0
+        used[g.pair_of[np.flatnonzero(ok2), att[ok2]]] = True
+        pn = np.asarray(g.pair_node, dtype=np.int64)
+        e = used[P]
+        G = sp.csr_array((np.ones(int(e.sum())), (pn[P[e]], J[e])), shape=(N, N))
+        seen = np.zeros(N, dtype=bool)
+        seen[0] = True
+        todo = [0]
+        while todo:
+            i = todo.pop()
+            for j in G.indices[G.indptr[i]:G.indptr[i + 1]]:
+                if not seen[j]:
+                    seen[j] = True
+                    todo.append(int(j))
+        expanded = np.bincount(pn, minlength=N) > 0
+        return np.flatnonzero(seen & ~expanded)
+
+
+def learn(
+    product: Product,
+    *,
+    mode: str = "model-based",
+    qp: str = "exact",
+    filter_model: str = "given",
+    samples: int = 100,
+    tau: float | None = None,
+    epsilon: float = 0.1,
+    batch: int = 8,
+    max_iterations: int = 10_000,
+    max_seconds: float = 60.0,
+    max_nodes: int = 20_000,
+    precision: float = 1e-6,
+    sweeps: int = 50,
+    stable_iterations: int = 3,
+    min_iterations: int = 1,
+    prune: str = "pointwise",
+    gamma: float = 0.99999,
+    gamma_b: float = 0.99,
+    patience: int | None = None,
+    literal_paper_rules: bool = False,
+    prior: float = 1e-3,
+    estimate_samples: int = 200,
+    merge_decimals: int = 9,
+    rng: np.random.Generator,
+    progress: Progress = None,
+    log_every: int = 50,
+) -> LearnResult:
+    """Learn a lexicographic policy for ``product`` (Algorithm 1; module docstring).
+
+    ``mode``: ``"model-based"`` (exact-expectation backups with the given model) or
+    ``"sample-based"`` (``samples`` simulator draws per visit, eq. "empirical"). ``qp``:
+    ``"exact"`` or ``"two-discount"`` (with ``gamma`` and ``gamma_b``). ``filter_model``:
+    ``"given"`` or ``"estimated"`` (Dirichlet ``prior``, ``estimate_samples`` draws per pair).
+    ``tau`` is the ``A_safe`` tolerance (default ``1e-6`` for exact ``Q_p``, ``1e-3`` for
+    two-discount values, whose spread among value-preserving actions is of order
+    ``1 - gamma_b`` times the delay). ``patience`` (default: steps after which the discount
+    factor is below ``1e-4``) is the progress switch. ``prune``: ``"pointwise"`` (witnesses:
+    the recorded beliefs, rem:1/rem:2) or ``"lp"`` (exact LP dominance), within each
+    ``(q, a, label)`` group. ``progress``: ``True`` for a progress bar and log lines on
+    stderr, or a function called with each log record (a dict); log records go to the
+    ``iltl.learner`` logger every ``log_every`` iterations. ``merge_decimals``: beliefs equal
+    after rounding to so many decimals are one recorded node (the default keeps distinct beliefs
+    apart; a coarse value such as 2 gives the sampled graph of a continuous belief space the
+    closed loops that the exact ``Q_p`` analysis needs, at the price of an approximation).
+
+    For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
+    :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(product, Product):
+        raise ModelError(f"learn needs a toolkit.product.Product, got {type(product).__name__}")
+    if mode not in ("model-based", "sample-based"):
+        raise ModelError(f"mode = {mode!r}: use 'model-based' or 'sample-based'")
+    if qp not in ("exact", "two-discount"):
+        raise ModelError(f"qp = {qp!r}: use 'exact' or 'two-discount'")
+    if prune not in ("pointwise", "lp"):
+        raise ModelError(f"prune = {prune!r}: use 'pointwise' or 'lp'")
+    if not 0.0 <= epsilon <= 1.0:
+        raise ModelError(f"epsilon = {epsilon!r}: must lie in [0, 1]")
+    if not 0 <= merge_decimals <= 15:
+        raise ModelError(f"merge_decimals = {merge_decimals!r}: use 0..15")
+    if samples < 1:
+        raise ModelError(f"samples = {samples!r}: must be positive")
+    if not (0 < gamma_b < 1 and 0 < gamma < 1):
+        raise ModelError("gamma and gamma_b must lie strictly between 0 and 1")
+    if not isinstance(rng, np.random.Generator):
+        raise ModelError("learn needs rng = numpy.random.Generator (e.g. default_rng(seed))")
+    model = product.model
+    disc = float(model.discount)
+    if not 0 < disc < 1:
+        raise ModelError(f"the learner needs a discount in (0, 1), the model has {disc}")
+    if tau is None:
+        tau = 1e-6 if qp == "exact" else 1e-3
+    if tau < 0:
+        raise ModelError(f"tau = {tau!r}: must be non-negative")
+    if patience is None:
+        patience = int(min(100_000, math.ceil(math.log(1e-4) / math.log(disc))))
+    notes: list[str] = []
+    emit = _emitter(progress, max_iterations, max_seconds)
+
+    if is_trivial(product) and mode == "model-based" and filter_model == "given" \
+            and not literal_paper_rules:
+        from toolkit import pbvi
+
+        res = pbvi.solve_unconstrained(
+            model, max_seconds=max_seconds, precision=max(precision, 1e-9), rng=rng,
+            progress=(lambda msg: emit({"message": msg})) if progress else None,
+            prune=cast(Literal["pointwise", "lp"], prune),
+        )
+        pol = LearnedPolicy.from_alpha_policy(res.policy, product,
+                                              info={"mode": mode, "solver": "pbvi"})
+        notes.append("trivial constraint: delegated to toolkit.pbvi.solve_unconstrained")
+        return LearnResult(pol, float(res.lower), 1.0, int(res.iterations),
+                           int(res.policy.alphas.shape[0]), 0, int(res.witnesses.shape[0]),
+                           float(res.upper - res.lower), time.perf_counter() - t0,
+                           bool(res.converged), mode, "none", "given", tuple(notes))
+
+    L = _Learner(product, mode=mode, qp=qp, filter_model=filter_model, samples=samples,
+                 tau=tau, epsilon=epsilon, gamma_p=gamma, gamma_b=gamma_b, patience=patience,
+                 literal=literal_paper_rules, rng=rng, prior=prior,
+                 estimate_samples=estimate_samples, merge_decimals=merge_decimals)
+    # a value iteration stopped at residual `precision` is within precision/(1 - gamma) of its
+    # fixed point: differences below that are ties (broken toward progress)
+    L.tie = 2.0 * precision / (1.0 - disc)
+    g = L.g
+    g.add(np.asarray(L.f.p0, dtype=float)[None, :], np.array([product.initial_state]))
+
+    L.expand_nodes(np.array([0]))
+    current = 0
+    history: list[dict[str, Any]] = []
+    stable = 0
+    last_sig: tuple[Any, ...] | None = None
+    residual = float("inf")
+    converged = False
+    it = 0
+    while it < max_iterations:
+        it += 1
+        L.update_qp()
+        for _ in range(sweeps):
+            residual = L.sweep()
+            if residual < precision:
+                break
+        qr_pair = L.qr_values()
+        act, _ = L.greedy(qr_pair)
+        sig = (g.n, g.n_pairs, L.safe[: g.n].tobytes(), L.attractor.tobytes())
+        stable = stable + 1 if sig == last_sig else 0
+        last_sig = sig
+        frontier = L.reachable_frontier(act)
+        elapsed = time.perf_counter() - t0
+        if it % max(1, log_every) == 0 or it == 1:
+            rec = _record(L, it, residual, elapsed, qr_pair)
+            history.append(rec)
+            emit(rec)
+        if (frontier.size == 0 and residual < precision and stable >= stable_iterations
+                and it >= min_iterations):
+            converged = True
+            break
+        if elapsed > 0.8 * max_seconds:  # the rest of the budget is for the final values
+            notes.append(f"stopped after max_seconds = {max_seconds}")
+            break
+        # -- lines 9-16 of Algorithm 1 for a batch of product beliefs --
+        if g.n >= max_nodes:
+            if "max_nodes" not in " ".join(notes):
+                notes.append(f"stopped recording new beliefs at max_nodes = {max_nodes}")
+            frontier = frontier[:0]
+        L.expand_nodes(frontier[:batch])
+        if g.n < max_nodes:
+            L.expand_nodes(np.array([current]))
+        visit = np.concatenate([[current], L.rng.integers(0, g.n, size=max(0, batch - 1))])
+        visit = visit[[g.expanded(int(i)) for i in visit]]
+        if visit.size == 0:
+            current = 0
+            continue
+        qr_pair = L.qr_values()
+        L.update_qp()
+        act, _ = L.greedy(qr_pair)
+        chosen = np.empty(visit.size, dtype=np.int64)
+        for k, i in enumerate(visit):
+            enabled = product.enabled_actions(int(g.q[i]))
+            if L.rng.random() < epsilon or act[i] < 0:
+                chosen[k] = enabled[int(L.rng.integers(len(enabled)))]
+            else:
+                chosen[k] = act[i]
+        if mode == "sample-based":
+            L.sample_pairs(visit, chosen)
+        else:
+            g.records += visit.size  # Xi grows by the visited transitions; T^ is exact
+        # the trajectory moves on by one of the recorded successors of its pair
+        p = int(g.pair_of[visit[0], chosen[0]]) if visit[0] == current else -1
+        if p >= 0 and g.succ[p]:
+            succ = list(g.succ[p].items())
+            w = np.array([v[0] for _, v in succ])
+            current = int(succ[int(L.rng.choice(len(succ), p=w / w.sum()))][0][0])
+        else:
+            current = 0
+        if current != 0 and L.rng.random() < 1.0 / max(10, patience):
+            current = 0  # occasional restart at (p0, q0)
+    else:
+        notes.append(f"stopped after max_iterations = {max_iterations}")
+
+    # final values: unexpanded beliefs count as worst cases (no satisfaction, lowest reward)
+    L.optimistic = False
+    L.qr_values()
+    L.vec[:] = L.lb  # forget the optimism: the final values rise from the pessimistic bound
+    if not converged:
+        # cut short: the frontier is everywhere; value unexpanded beliefs like the nearest
+        # expanded one (as the policy does for unrecorded beliefs) rather than as dead ends
+        L.compute_proxy()
+        L.use_proxy = True
+        notes.append("not converged: unexpanded beliefs were valued like their nearest expanded "
+                     "belief (an approximation; verify the policy)")
+    deadline = t0 + max(max_seconds, time.perf_counter() - t0 + 0.5)
+    L.update_qp()  # the graph is fixed from here on, and Q_p with it
+    for _ in range(100 * sweeps):
+        residual = L.sweep()
+        if residual < precision or time.perf_counter() > deadline:
+            break
+    L.update_qp()
+    qr_pair = L.qr_values()
+    policy = _make_policy(L, qr_pair, prune, patience, tau,
+                          {"mode": mode, "filter_model": L.sampler.filter_kind,
+                           "samples": samples, "epsilon": epsilon})
+    rec = _record(L, it, residual, time.perf_counter() - t0, qr_pair)
+    history.append(rec)
+    emit(rec)
+    emit(None)
+    value = _root_value(L, qr_pair)
+    return LearnResult(
+        policy, value, float(L.vp[0]) if L.vp.size else 0.0, it, int(policy.alphas.shape[0]),
+        int(g.records), int(g.n), float(residual), time.perf_counter() - t0, converged, mode,
+        "literal" if literal_paper_rules else qp, L.sampler.filter_kind, tuple(notes),
+        tuple(history),
+    )
+
+
+def _root_value(L: _Learner, qr_pair: np.ndarray) -> float:
+    g = L.g
+    vals = [qr_pair[g.pair_of[0, a]] for a in range(L.nA)
+            if g.pair_of[0, a] >= 0 and L.safe[0, a]]
+    return float(max(vals)) if vals else float("nan")
+
+
+def _record(L: _Learner, it: int, residual: float, seconds: float,
+            qr_pair: np.ndarray) -> dict[str, Any]:
+    return {
+        "iteration": it, "records": int(L.g.records), "beliefs": int(L.g.n),
+        "alpha_vectors": int(L.g.n_pairs), "residual": float(residual),
+        "value": _root_value(L, qr_pair),
+        "satisfaction": float(L.vp[0]) if L.vp.size else float("nan"),
+        "seconds": float(seconds),
+    }
+
+
+def format_record(rec: dict[str, Any]) -> str:
+    """One log line for a learner record."""
+    return (f"iteration {rec['iteration']}: |Xi| = {rec['records']}, {rec['beliefs']} beliefs, "
+            f"{rec['alpha_vectors']} alpha vectors, residual {rec['residual']:.3g}, value "
+            f"{rec['value']:.6g}, satisfaction {rec['satisfaction']:.6g} at (p0, q0)")
+
+
+def _emitter(progress: Progress, max_iterations: int,
+             max_seconds: float) -> Callable[[dict[str, Any] | None], None]:
+    state = {"bar": False}
+
+    def emit(rec: dict[str, Any] | None) -> None:
+        if rec is None:
+            if state["bar"]:
+                print(file=sys.stderr, flush=True)
+            return
+        if "message" in rec:
+            log.info("%s", rec["message"])
+        else:
+            log.info("%s", format_record(rec))
+        if callable(progress) and progress is not True:
+            progress(rec)
+        elif progress is True:
+            if "message" in rec:
+                print(rec["message"], file=sys.stderr, flush=True)
+                return
+            frac = min(1.0, max(rec["iteration"] / max(1, max_iterations),
+                                rec["seconds"] / max(1e-9, max_seconds)))
+            n = int(round(30 * frac))
+            bar = "#" * n + "." * (30 - n)
+            print(f"\r[{bar}] {format_record(rec)}", end="", file=sys.stderr, flush=True)
+            state["bar"] = True
+
+    return emit
+
+
+def _make_policy(L: _Learner, qr_pair: np.ndarray, prune: str, patience: int, tau: float,
+                 info: dict[str, Any]) -> LearnedPolicy:
+    from toolkit.alphavectors import prune_lp, prune_pointwise
+
+    g = L.g
+    N = g.n
+    pn = np.asarray(g.pair_node, dtype=np.int64)
+    pa = np.asarray(g.pair_action, dtype=np.int64)
+    letters = g.product.letters(g.B[:N]) if N else np.zeros(0, dtype=np.int64)
+    qr_table = np.full((N, L.nA), -np.inf)
+    qr_table[pn, pa] = qr_pair
+    # only expanded pairs whose vector was backed up at least once carry information
+    tags = np.stack([g.q[pn], pa, letters[pn]], axis=1)
+    keep: list[np.ndarray] = []
+    for tag in np.unique(tags, axis=0):
+        members = np.flatnonzero((tags == tag).all(axis=1))
+        al = L.vec[members]
+        if prune == "lp":
+            kept = prune_lp(al)
+        else:
+            wit = (g.q[:N] == tag[0]) & (letters == tag[2])
+            kept = prune_pointwise(al, g.B[:N][wit])
+        keep.append(members[np.asarray(kept, dtype=np.int64)])
+    idx = np.concatenate(keep) if keep else np.zeros(0, dtype=np.int64)
+    att = L.attractor[:N] if L.attractor.size == N else np.full(N, -1)
+    return LearnedPolicy(
+        g.product, L.vec[idx], g.q[pn[idx]], pa[idx], letters[pn[idx]], g.B[:N].copy(),
+        g.q[:N].copy(), qr_table, L.qp_table.copy(), att.copy(),
+        qp="literal" if L.literal else L.qp, tau=tau, patience=patience,
+        literal_paper_rules=L.literal, tie=L.tie, merge_decimals=L.g.decimals, info=info,
+    )
+
+
+__all__ = ["LearnResult", "format_record", "learn"]
