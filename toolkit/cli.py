@@ -117,6 +117,93 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.set_defaults(run=_cmd_render)
 
+    p = sub.add_parser(
+        "verify",
+        help="the probability that a policy satisfies an iLTL formula (exact, Monte Carlo)",
+        description="Verify a policy against an iLTL constraint: the probability that the "
+        "belief sequence satisfies the formula (the Büchi condition on the product).",
+    )
+    _model_arg(p)
+    p.add_argument("--policy", required=True, metavar="P",
+                   help="a learned policy (.json from 'iltl solve'), a SARSOP .policy file, a "
+                   "finite-state controller (.json), or action:NAME (always that action)")
+    p.add_argument("--formula", required=True, metavar="F", help="the iLTL constraint")
+    _ap_args(p)
+    p.add_argument("--method", choices=["exact", "montecarlo", "both"], default="both")
+    p.add_argument("--epsilon", choices=["optimal", "never", "first"], default="optimal",
+                   help="how epsilon-moves are resolved for policies that do not choose them "
+                   "(default optimal: P(the belief sequence satisfies F))")
+    g = p.add_argument_group("exact analysis")
+    g.add_argument("--tolerance", type=float, default=1e-12,
+                   help="beliefs closer than this (max norm) are merged (default 1e-12)")
+    g.add_argument("--max-nodes", type=int, default=200_000, help="node budget (default 200000)")
+    g.add_argument("--max-depth", type=int, default=None, help="depth budget (default none)")
+    g.add_argument("--max-seconds", type=float, default=None, help="time budget (default none)")
+    g.add_argument("--no-max", action="store_true",
+                   help="skip the maximum over all policies on the explored belief MDP")
+    g.add_argument("--graph", type=Path, default=None,
+                   help="export the explored graph (.dot, .graphml, .svg, .png or .pdf)")
+    g = p.add_argument_group("Monte Carlo")
+    g.add_argument("--runs", type=int, default=None,
+                   help="number of runs (default: from --precision and --confidence)")
+    g.add_argument("--precision", type=float, default=0.01,
+                   help="half-width for the sample size (Okamoto bound; default 0.01)")
+    g.add_argument("--confidence", type=float, default=0.99, help="default 0.99")
+    g.add_argument("--horizon", type=int, default=None, help="steps per run")
+    g.add_argument("--window", type=int, default=None,
+                   help="accepting if an accepting state was seen in the last K steps")
+    g.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON object per method")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _common(p)
+    p.set_defaults(run=_cmd_verify)
+
+    p = sub.add_parser(
+        "solve",
+        help="learn a policy maximising reward under an iLTL constraint (Algorithm 1)",
+        description="Learn a policy for MODEL that maximises the probability of satisfying "
+        "the formula first and discounted reward second (the paper's Algorithm 1, with the "
+        "corrections of docs/corrections.md).",
+    )
+    _model_arg(p)
+    p.add_argument("--formula", default="true", metavar="F",
+                   help="the iLTL constraint (default: true, an unconstrained POMDP)")
+    _ap_args(p)
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--model-based", dest="mode", action="store_const", const="model-based",
+                      help="exact-expectation backups with the model (default)")
+    mode.add_argument("--sample-based", dest="mode", action="store_const",
+                      const="sample-based", help="backups from sampled observations only")
+    p.set_defaults(mode="model-based")
+    p.add_argument("--qp", choices=["exact", "two-discount"], default="exact",
+                   help="how the satisfaction value Q_p is computed (default exact)")
+    p.add_argument("--estimate-model", action="store_true",
+                   help="filter beliefs with a model estimated from simulator data")
+    p.add_argument("--budget", type=float, default=60.0, metavar="SECONDS",
+                   help="time budget in seconds (default 60)")
+    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   help="the policy file (.json, with an .npz beside it)")
+    p.add_argument("--sarsop", type=Path, default=None,
+                   help="also write a SARSOP .policy file (formula true only)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or log lines")
+    _common(p)
+    p.set_defaults(run=_cmd_solve)
+
+    p = sub.add_parser("run", help="run a saved policy on a model and print the trajectory")
+    _model_arg(p)
+    p.add_argument("--policy", required=True, metavar="P",
+                   help="a policy from 'iltl solve' (.json), a SARSOP .policy file, or "
+                   "action:NAME")
+    p.add_argument("--formula", default=None, metavar="F",
+                   help="the constraint to track (default: the one saved with the policy)")
+    _ap_args(p)
+    p.add_argument("--steps", type=int, default=20, help="steps to run (default 20)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _common(p)
+    p.set_defaults(run=_cmd_run)
+
     p = sub.add_parser("domain", help="write a built-in domain as a .pomdp file")
     p.add_argument(
         "name", metavar="NAME", help="tiger, gridworld, tag, rocksample or rocksample:N,K"
@@ -366,6 +453,258 @@ def _cmd_domain(args: argparse.Namespace) -> int:
     write_pomdp(model, args.output)
     print(f"wrote {args.output} ({model.n_states} states, {model.n_actions} actions)")
     return 0
+
+
+def _product(args: argparse.Namespace, model: POMDP) -> Any:
+    from automata.translator import translate
+    from toolkit.product import product
+
+    phi = parse_formula(args.formula, args.ap, where="--formula")
+    return product(model, translate(phi))
+
+
+def load_policy(spec: str, prod: Any) -> Any:
+    """A policy from ``--policy``: ``action:NAME``, a SARSOP ``.policy`` file, or a ``.json``
+    file (a finite-state controller, or a policy saved by ``iltl solve``)."""
+    from toolkit.errors import IltlError
+
+    model = prod.model
+    if spec.startswith("action:"):
+        a = model.action_index(spec.partition(":")[2])
+        return lambda b: a
+    path = Path(spec)
+    if not path.exists():
+        raise IltlError(f"--policy {spec}: no such file (or give action:NAME)")
+    if path.suffix.lower() == ".policy":
+        from toolkit.policy import read_sarsop_policy
+
+        return read_sarsop_policy(path, model)
+    if path.suffix.lower() != ".json":
+        raise IltlError(f"--policy {spec}: expected a .json or .policy file, or action:NAME")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise IltlError(f"{path}: cannot read: {e}") from None
+    except json.JSONDecodeError as e:
+        raise IltlError(f"{path}:{e.lineno}:{e.colno}: not JSON: {e.msg}") from None
+    if isinstance(data, dict) and data.get("kind") == "finite-state-controller":
+        return _read_fsc(path, data, model)
+    from toolkit.learned import load_policy as load_learned
+
+    return load_learned(path, prod)
+
+
+def _read_fsc(path: Path, data: dict[str, Any], model: POMDP) -> Any:
+    """``{"kind": "finite-state-controller", "initial": 0, "nodes": [{"action": NAME,
+    "next": {OBSERVATION: NODE, ...}}, ...]}`` with the model's action and observation names."""
+    from toolkit.errors import IltlError
+    from toolkit.policy import FiniteStateController
+
+    nodes = data.get("nodes")
+    if not isinstance(nodes, list) or not nodes:
+        raise IltlError(f"{path}: field 'nodes' must be a non-empty list")
+    actions: list[int] = []
+    rows: list[tuple[int, ...]] = []
+    for i, node in enumerate(nodes):
+        if not isinstance(node, dict) or "action" not in node or "next" not in node:
+            raise IltlError(f"{path}: nodes[{i}] needs fields 'action' and 'next'")
+        try:
+            actions.append(model.action_index(node["action"]))
+        except Exception as e:
+            raise IltlError(f"{path}: nodes[{i}].action: {e}") from None
+        nxt = node["next"]
+        if not isinstance(nxt, dict) or set(nxt) != set(model.observations):
+            raise IltlError(f"{path}: nodes[{i}].next must map each observation of the model "
+                            f"({', '.join(model.observations)}) to a node")
+        row = tuple(nxt[o] for o in model.observations)
+        if not all(isinstance(t, int) and 0 <= t < len(nodes) for t in row):
+            raise IltlError(f"{path}: nodes[{i}].next: node numbers are 0..{len(nodes) - 1}")
+        rows.append(row)
+    initial = data.get("initial", 0)
+    if not isinstance(initial, int) or not 0 <= initial < len(nodes):
+        raise IltlError(f"{path}: field 'initial' must be a node number 0..{len(nodes) - 1}")
+    return FiniteStateController(tuple(actions), tuple(rows), initial)
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from toolkit.errors import IltlError
+
+    for name in ("max_nodes", "max_depth", "runs", "horizon", "window", "workers"):
+        v = getattr(args, name)
+        if v is not None and v < (1 if name in ("runs", "workers") else 0):
+            raise IltlError(f"--{name.replace('_', '-')} must be positive, got {v}")
+    if args.max_seconds is not None and args.max_seconds <= 0:
+        raise IltlError(f"--max-seconds must be positive, got {args.max_seconds}")
+    if not 0 <= args.tolerance < 1:
+        raise IltlError(f"--tolerance must be in [0, 1), got {args.tolerance}")
+    model = load_model(args.model, args.renormalize)
+    prod = _product(args, model)
+    policy = load_policy(args.policy, prod)
+    progress = not args.quiet and sys.stderr.isatty()
+    results = []
+    if args.method in ("exact", "both"):
+        from verification.exact import verify_exact
+
+        res = verify_exact(prod, policy, epsilon=args.epsilon, tolerance=args.tolerance,
+                           max_nodes=args.max_nodes, max_depth=args.max_depth,
+                           max_seconds=args.max_seconds, compare_max=not args.no_max,
+                           progress=progress)
+        results.append(res)
+        if args.graph is not None:
+            _export_graph(prod, policy, args)
+    if args.method in ("montecarlo", "both"):
+        from verification.montecarlo import verify_montecarlo
+
+        kw: dict[str, Any] = {}
+        if args.horizon is not None:
+            kw["horizon"] = args.horizon
+        if args.window is not None:
+            kw["window"] = args.window
+        res = verify_montecarlo(prod, policy, epsilon=args.epsilon, runs=args.runs,
+                                precision=args.precision, confidence=args.confidence,
+                                rng=np.random.default_rng(args.seed), workers=args.workers,
+                                progress=progress, **kw)
+        results.append(res)
+    for res in results:
+        print(res.to_json() if args.json else str(res))
+    return 0
+
+
+def _export_graph(prod: Any, policy: Any, args: argparse.Namespace) -> None:
+    from toolkit.errors import IltlError
+    from toolkit.policy import as_controller
+    from verification import graph as vgraph
+    from verification.exact import explore
+
+    g = explore(prod, as_controller(policy, prod, epsilon=args.epsilon),
+                tolerance=args.tolerance, max_nodes=args.max_nodes, max_depth=args.max_depth,
+                max_seconds=args.max_seconds)
+    suffix = args.graph.suffix.lower()
+    if suffix in (".dot", ".gv"):
+        from toolkit.fileio import atomic_write_text
+
+        atomic_write_text(args.graph, vgraph.to_dot(g))
+    elif suffix == ".graphml":
+        vgraph.to_graphml(g, args.graph)
+    elif suffix in (".svg", ".png", ".pdf"):
+        vgraph.render(g, args.graph)
+    else:
+        raise IltlError(f"--graph {args.graph}: use .dot, .graphml, .svg, .png or .pdf")
+    print(f"wrote {args.graph} ({g.n_nodes} nodes)", file=sys.stderr)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from toolkit.errors import IltlError
+    from toolkit.learner import learn
+
+    if args.budget <= 0:
+        raise IltlError(f"--budget must be positive, got {args.budget}")
+    if args.max_iterations is not None and args.max_iterations < 1:
+        raise IltlError(f"--max-iterations must be positive, got {args.max_iterations}")
+    model = load_model(args.model, args.renormalize)
+    prod = _product(args, model)
+    quiet = args.quiet or args.json
+    kw: dict[str, Any] = {}
+    if args.max_iterations is not None:
+        kw["max_iterations"] = args.max_iterations
+    res = learn(prod, mode=args.mode, qp=args.qp,
+                filter_model="estimated" if args.estimate_model else "given",
+                max_seconds=args.budget, rng=np.random.default_rng(args.seed),
+                progress=not quiet, **kw)
+    res.policy.save(args.output)
+    if args.sarsop is not None:
+        from toolkit.policy import write_sarsop_policy
+
+        write_sarsop_policy(res.policy.to_alpha_policy(), args.sarsop, model.name)
+    if args.json:
+        print(json.dumps({
+            "model": model.name, "formula": args.formula, "mode": res.mode, "qp": res.qp,
+            "filter_model": res.filter_model, "value": res.value,
+            "satisfaction": res.satisfaction, "iterations": res.iterations,
+            "alpha_vectors": res.alpha_vectors, "records": res.records, "beliefs": res.nodes,
+            "residual": res.residual, "converged": res.converged,
+            "seconds": round(res.seconds, 4), "seed": args.seed, "policy": str(args.output),
+            "notes": list(res.notes),
+        }))
+    else:
+        print(res.summary())
+        for note in res.notes:
+            print(f"  note: {note}")
+        print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from toolkit import belief
+    from toolkit.errors import IltlError
+    from toolkit.policy import as_controller
+    from toolkit.simulate import Simulator
+
+    if args.steps < 0:
+        raise IltlError(f"--steps must be >= 0, got {args.steps}")
+    model = load_model(args.model, args.renormalize)
+    formula = args.formula
+    if formula is None:
+        formula = _saved_formula(args.policy)
+    args.formula = formula
+    prod = _product(args, model)
+    ctrl = as_controller(load_policy(args.policy, prod), prod, epsilon="first")
+    rng = np.random.default_rng(args.seed)
+    sim = Simulator(model)
+    s = int(sim.initial_states(1, rng)[0])
+    b, q, m = model.p0.copy(), prod.initial_state, ctrl.memory0
+    rows: list[dict[str, Any]] = []
+    total, t, steps = 0.0, 0, 0
+    while steps < args.steps:
+        a = ctrl.act(b, q, m)
+        if prod.is_epsilon(a):
+            q2 = prod.epsilon_actions[a - model.n_actions][1]
+            rows.append({"t": t, "action": prod.action_name(a), "observation": None,
+                         "reward": 0.0, "ldba_state": q2, "accepting": bool(prod.is_accepting(q2)),
+                         "state": model.states[s]})
+            q, m = q2, ctrl.next_memory(m, a, -1)
+            continue
+        out = sim.step(s, a, rng)
+        o, r = int(out.observation[0]), float(out.reward[0])
+        q = int(prod.automaton_step(q, b[None, :])[0]) if q >= 0 else q
+        b = belief.update(model, b, a, o)
+        m = ctrl.next_memory(m, a, o)
+        s = int(out.state[0])
+        total += model.discount ** t * r
+        rows.append({"t": t, "action": model.actions[a], "observation": model.observations[o],
+                     "reward": r, "ldba_state": q, "accepting": bool(prod.is_accepting(q)),
+                     "state": model.states[s]})
+        t += 1
+        steps += 1
+    if args.json:
+        print(json.dumps({"model": model.name, "formula": formula, "seed": args.seed,
+                          "steps": rows, "discounted_return": total}))
+        return 0
+    print(f"{'t':>3}  {'action':<14} {'observation':<14} {'reward':>8}  {'q':>3}  hidden state")
+    for row in rows:
+        mark = "*" if row["accepting"] else " "
+        print(f"{row['t']:>3}  {row['action']:<14} {str(row['observation'] or '-'):<14} "
+              f"{row['reward']:>8.3g}  {row['ldba_state']:>3}{mark} {row['state']}")
+    print(f"discounted return {total:.6g} over {args.steps} steps (* = accepting LDBA state)")
+    return 0
+
+
+def _saved_formula(spec: str) -> str:
+    path = Path(spec)
+    if path.suffix.lower() == ".json" and path.exists():
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return "true"
+        if isinstance(data, dict) and isinstance(data.get("formula"), str):
+            return str(data["formula"])
+    return "true"
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

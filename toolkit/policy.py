@@ -230,7 +230,8 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
         policy.check(model)
         pol = policy
         act, by_verifier = _epsilon_wrap(product, epsilon, lambda b, q, m: pol(b))
-        batch = (lambda B, Q: pol.act_batch(B)) if by_verifier or epsilon == "never" else None
+        batchable = by_verifier or epsilon == "never" or not product.epsilon_actions
+        batch = (lambda B, Q: pol.act_batch(B)) if batchable else None
         return Controller(product, None, act, None, by_verifier, batch,
                           f"alpha vectors ({policy.alphas.shape[0]})")
     if isinstance(policy, FiniteStateController):
@@ -248,7 +249,8 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
         bfn = policy.batch if isinstance(policy, BeliefPolicy) else None
         act, by_verifier = _epsilon_wrap(product, epsilon, lambda b, q, m: fn(b))
         batch = None
-        if bfn is not None and (by_verifier or epsilon == "never"):
+        if bfn is not None and (by_verifier or epsilon == "never"
+                                or not product.epsilon_actions):
             bf = bfn
             batch = lambda B, Q: bf(B)  # noqa: E731
         return Controller(product, None, act, None, by_verifier, batch, "belief policy")
