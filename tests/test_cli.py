@@ -41,9 +41,10 @@ def test_help_is_fast_and_imports_nothing_heavy():
 
 
 def test_demo_runs(capsys):
-    assert main(["demo", "--seed", "1", "--steps", "4"]) == 0
+    assert main(["demo", "--seed", "1", "--budget", "2", "--runs", "200"]) == 0
     out = capsys.readouterr().out
-    assert "identical" in out and "agree" in out
+    assert "identical" in out and "the paper's figure" in out
+    assert "learned" in out and "go-to-goal" in out
 
 
 def test_info_and_simulate_json(tmp_path, capsys):

@@ -67,8 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in grid world and explain it")
     _common(p)
-    p.add_argument("--steps", type=int, default=8, help="steps to simulate (default 8)")
-    p.add_argument("-o", "--output", type=Path, help="also write the demo model to this .pomdp")
+    p.add_argument("--budget", type=float, default=25.0,
+                   help="learning time in seconds (default 25)")
+    p.add_argument("--runs", type=int, default=2000,
+                   help="Monte Carlo runs per policy (default 2000)")
+    p.add_argument("-o", "--output", type=Path,
+                   help="a folder to keep the model, the LDBA diagram and the policy in")
     p.set_defaults(run=_cmd_demo)
 
     p = sub.add_parser("info", help="load a model, validate it and summarise it")
@@ -709,8 +713,11 @@ def _saved_formula(spec: str) -> str:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from toolkit.demo import run_demo
+    from toolkit.errors import IltlError
 
-    return run_demo(seed=args.seed, steps=args.steps, output=args.output)
+    if args.budget <= 0 or args.runs < 10:
+        raise IltlError("--budget must be positive and --runs at least 10")
+    return run_demo(seed=args.seed, budget=args.budget, output=args.output, runs=args.runs)
 
 
 if __name__ == "__main__":
