@@ -325,8 +325,8 @@ def available_renderers() -> list[str]:
     return out
 
 
-class _ChildFailed(Exception):
-    pass
+class RendererFailed(Exception):
+    """The renderer child process failed (it could not start, or Graphviz reported an error)."""
 
 
 def _kill(proc: subprocess.Popen[bytes]) -> None:
@@ -340,10 +340,10 @@ def _kill(proc: subprocess.Popen[bytes]) -> None:
         pass
 
 
-def _run_child(backend: str, dot: str, fmt: str, timeout: float) -> bytes:
+def run_renderer(backend: str, dot: str, fmt: str, timeout: float) -> bytes:
     """Lay out and render ``dot`` in a child process; raise TimeoutError after ``timeout``."""
     if not sys.executable:
-        raise _ChildFailed("no Python executable to run the renderer in (sys.executable)")
+        raise RendererFailed("no Python executable to run the renderer in (sys.executable)")
     try:
         proc = subprocess.Popen(
             [sys.executable, "-P", "-c", _CHILD, backend, fmt],
@@ -353,7 +353,7 @@ def _run_child(backend: str, dot: str, fmt: str, timeout: float) -> bytes:
             start_new_session=os.name == "posix",
         )
     except OSError as e:
-        raise _ChildFailed(f"cannot start the renderer: {e}") from None
+        raise RendererFailed(f"cannot start the renderer: {e}") from None
     try:
         out, err = proc.communicate(dot.encode("utf-8"), timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -369,7 +369,7 @@ def _run_child(backend: str, dot: str, fmt: str, timeout: float) -> bytes:
             ln for ln in err.decode("utf-8", "replace").splitlines()
             if ln.strip() and "Fontconfig" not in ln
         ]
-        raise _ChildFailed(lines[-1] if lines else f"exit status {proc.returncode}")
+        raise RendererFailed(lines[-1] if lines else f"exit status {proc.returncode}")
     return out
 
 
@@ -425,14 +425,14 @@ def render_bytes(
     failures = []
     for backend in renderers:
         try:
-            return _run_child(backend, dot, fmt, timeout)
+            return run_renderer(backend, dot, fmt, timeout)
         except TimeoutError:
             raise LDBAError(
                 f"rendering the {ldba.n_states}-state automaton as {fmt.upper()} took longer "
                 f"than {timeout:g} s and was stopped; write DOT text instead "
                 "(`--format dot`, LDBA.to_dot()) or allow a larger timeout"
             ) from None
-        except _ChildFailed as e:
+        except RendererFailed as e:
             failures.append(f"{backend}: {e}")
     raise LDBAError(f"cannot render {fmt.upper()}: {'; '.join(failures)}. {_HOW_TO_RENDER}")
 

@@ -24,6 +24,17 @@ _EXPORTS = {
     "ModelError": "toolkit.errors",
     "ParseError": "toolkit.errors",
     "ZeroProbabilityObservation": "toolkit.errors",
+    "Product": "toolkit.product",
+    "EpsilonMove": "toolkit.product",
+    "as_controller": "toolkit.policy",
+    "BeliefPolicy": "toolkit.policy",
+    "AlphaVectorPolicy": "toolkit.policy",
+    "FiniteStateController": "toolkit.policy",
+    "read_sarsop_policy": "toolkit.policy",
+    "write_sarsop_policy": "toolkit.policy",
+    "learn": "toolkit.learner",
+    "load_policy": "toolkit.learned",
+    "discounted_return": "toolkit.evaluate",
 }
 
 __all__ = sorted([*_EXPORTS, "belief", "__version__"])
