@@ -79,7 +79,7 @@ def to_dot(graph: BeliefGraph, *, top_states: int = 3, edge_labels: bool = True)
             label = f"{i}: accepting (every run)"
         else:
             mem = g.memories[i]
-            head = f"{i}: q={q}" + ("" if mem is None else f", m={mem}")
+            head = f"{i}: q={q}" + ("" if mem is None else f", m={_memory_label(mem)}")
             label = head + "\n" + _belief_text(g, i, top_states)
         if highlight[i]:
             styles.append("filled")
@@ -151,13 +151,13 @@ def render_bytes(graph: BeliefGraph, format: str = "svg", *, max_nodes: int = 20
     failures = []
     for backend in renderers:
         try:
-            return draw._run_child(backend, src, fmt, timeout)
+            return draw.run_renderer(backend, src, fmt, timeout)
         except TimeoutError:
             raise VerificationError(
                 f"laying out the {g.n_nodes}-node belief graph took longer than {timeout:g} s "
                 "and was stopped; write DOT text instead (to_dot) or allow a larger timeout"
             ) from None
-        except draw._ChildFailed as e:
+        except draw.RendererFailed as e:
             failures.append(f"{backend}: {e}")
     raise VerificationError(f"cannot render {fmt.upper()}: {'; '.join(failures)}")
 
@@ -173,3 +173,11 @@ def render(graph: BeliefGraph, path: str | os.PathLike[str], *, format: str | No
     data = render_bytes(graph, name, max_nodes=max_nodes, timeout=timeout,
                         top_states=top_states)
     atomic_write_bytes(path, data)
+
+
+def _memory_label(mem: object) -> str:
+    # controllers may keep bulky memory (the learner's holds a tracked belief): show it short
+    import zlib
+
+    text = repr(mem)
+    return text if len(text) <= 24 else f"#{zlib.crc32(text.encode()):08x}"
