@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -97,13 +98,16 @@ def test_tracking_controller_follows_the_controller(learned: tuple[Product, Lear
     its actions are those of the verifier-facing controller."""
     P, pol = learned
     model = P.model
-    ctrl = pol.controller()
+    ctrl = pol.controller(epsilon="policy")
+    by_verifier = pol.controller()  # the same model actions; the LDBA's jumps left to the judge
+    assert by_verifier.epsilon_by_verifier and not ctrl.epsilon_by_verifier
     sim = Simulator(model)
     rng = np.random.default_rng(4)
     for _ in range(3):
         tr = pol.tracker()
         s = int(sim.initial_states(1, rng)[0])
         b, q, m = model.p0.copy(), P.initial_state, ctrl.memory0
+        mv = by_verifier.memory0
         for _ in range(30):
             a = ctrl.act(b, q, m)
             while a >= model.n_actions:  # epsilon-moves: q only
@@ -112,9 +116,12 @@ def test_tracking_controller_follows_the_controller(learned: tuple[Product, Lear
                 a = ctrl.act(b, q, m)
             assert tr.act() == a
             assert tr.q == q
+            # the verifier's automaton state is not the policy's: any q gives the same action
+            assert by_verifier.act(b, P.initial_state, mv) == a == by_verifier.act(b, q, mv)
             out = sim.step(s, a, rng)
             s, o = int(out.state[0]), int(out.observation[0])
             m = ctrl.next_memory(m, a, o)
+            mv = by_verifier.next_memory(mv, a, o)
             q = int(P.automaton_step(q, b[None, :])[0])
             b = belief.update(model, b, a, o)
             tr.observe(o)
@@ -132,8 +139,14 @@ def test_memoryless_act_is_not_the_executed_policy() -> None:
 
     P = product(stay_go(), translate("G F (P(goal) > 0.5)"))
     pol = learn(P, rng=np.random.default_rng(0)).policy
-    assert verify_exact(P, as_controller(pol, P), compare_max=False).value == 0.0
+    memoryless = SimpleNamespace(act=pol.act)  # act(b, q) alone, without the counter
+    assert verify_exact(P, as_controller(memoryless, P), compare_max=False).value == 0.0
+    # as_controller runs the policy's own controller, the executed policy
+    assert verify_exact(P, as_controller(pol, P), compare_max=False).value == \
+        pytest.approx(1.0)
     assert verify_exact(P, pol.controller(), compare_max=False).value == pytest.approx(1.0)
+    assert verify_exact(P, pol.controller(epsilon="policy"), compare_max=False).value == \
+        pytest.approx(1.0)
     assert verify_exact(P, pol.controller(patience=5), compare_max=False).value == \
         pytest.approx(1.0)
 

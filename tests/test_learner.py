@@ -289,10 +289,15 @@ def judge(P: Product, policy: Any) -> tuple[float, float]:
     """Satisfaction (verify_exact and the brute-force chain must agree) and reward."""
     from verification.exact import verify_exact
 
-    c = policy.controller()
+    c = policy.controller(epsilon="policy")  # the policy's own epsilon-moves: one chain
     sat, rew, _ = chain_values(P, c)
     v = verify_exact(P, c, compare_max=False)
     assert abs(v.value - sat) < 1e-9, (v.value, sat)
+    # the default controller leaves the LDBA's jumps to the verifier (same model actions): its
+    # figure is P(belief sequence satisfies phi), never below the policy's own run's
+    if not policy.literal_paper_rules:
+        by_verifier = verify_exact(P, policy.controller(), compare_max=False)
+        assert by_verifier.value >= sat - 1e-9, (by_verifier.value, sat)
     return sat, rew
 
 

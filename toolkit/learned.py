@@ -19,7 +19,10 @@ state. The executed policy therefore counts the steps since the last accepting a
 and, after ``patience`` steps, plays the attractor action (the ``max_buchi`` strategy, which
 reaches and revisits accepting states with the maximal probability) until an accepting state is
 visited. :meth:`LearnedPolicy.controller` is that policy as a :class:`toolkit.policy.Controller`
-(memory: the step counter and the tracked ``(b, q)``) -- the object the verifier must judge.
+(memory: the step counter and the tracked ``(b, q)``) -- the object the verifier must judge. By
+default it plays model actions only and leaves the LDBA's jumps to the verifier (the policy's
+own jumps stay inside its memory), so the verified figure is ``P(belief sequence satisfies
+phi)``; ``controller(epsilon="policy")`` returns the policy's own epsilon-moves instead.
 ``act(b, q)`` alone is the memoryless greedy part (``steps_since_accepting`` selects the switch).
 
 Files: :meth:`LearnedPolicy.save` writes ``name.json`` (versioned metadata, checked on load) and
@@ -40,7 +43,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from toolkit.errors import ModelError, ZeroProbabilityObservation
+from toolkit.errors import ModelError
 from toolkit.model import POMDP
 from toolkit.policy import AlphaVectorPolicy, Controller, PolicyError
 from toolkit.product import SINK, EpsilonMove, Product
@@ -49,6 +52,11 @@ FORMAT = "iltl-learned-policy"
 VERSION = 1
 #: Beliefs are merged into one recorded node when equal after rounding to this many decimals.
 KEY_DECIMALS = 9
+#: The learner's default merging: beliefs with the same ``q`` and label that are equal after
+#: rounding to this many decimals are one node of its graph (an approximation in continuous
+#: belief spaces, where it gives the graph the closed loops that Q_p needs; finite belief sets
+#: whose beliefs differ by more than ``0.5 * 10**-MERGE_DECIMALS`` are kept exactly).
+MERGE_DECIMALS = 2
 #: Q_r values within this relative distance are ties (broken toward the attractor action).
 TIE = 1e-9
 
@@ -58,6 +66,15 @@ def belief_key(b: np.ndarray, q: int, decimals: int = KEY_DECIMALS) -> tuple[int
     after rounding to ``decimals`` decimals."""
     r = np.round(np.asarray(b, dtype=float), decimals) + 0.0  # +0.0: no negative zeros
     return int(q), r.tobytes()
+
+
+def node_key(b: np.ndarray, q: int, letter: int,
+             decimals: int = KEY_DECIMALS) -> tuple[int, int, bytes]:
+    """The key of a recorded node of the learner's belief graph: ``q``, the label ``L(b)`` (as
+    a letter) and ``b`` rounded to ``decimals`` decimals. With the label in the key, a node
+    never straddles a label boundary, however coarse the rounding."""
+    r = np.round(np.asarray(b, dtype=float), decimals) + 0.0  # +0.0: no negative zeros
+    return int(q), int(letter), r.tobytes()
 
 
 def ldba_fingerprint(product: Product) -> dict[str, Any]:
@@ -170,9 +187,24 @@ class LearnedPolicy:
     # -- lookup --------------------------------------------------------------------------------
 
     @cached_property
-    def _index(self) -> dict[tuple[int, bytes], int]:
-        return {belief_key(b, q, self.merge_decimals): i for i, (b, q) in enumerate(
-            zip(self.node_beliefs, self.node_q, strict=True))}
+    def _index(self) -> dict[tuple[int, int, bytes], int]:
+        return {node_key(b, q, lab, self.merge_decimals): i for i, (b, q, lab) in enumerate(
+            zip(self.node_beliefs, self.node_q, self._node_letters, strict=True))}
+
+    @cached_property
+    def _groups(self) -> dict[tuple[int, int], tuple[np.ndarray, Any]]:
+        """Recorded nodes by ``(q, letter)`` (letter ``-1``: any), with a KD-tree each, for the
+        nearest recorded belief."""
+        from scipy.spatial import cKDTree
+
+        out: dict[tuple[int, int], tuple[np.ndarray, Any]] = {}
+        for q in np.unique(self.node_q):
+            same = self.node_q == q
+            out[(int(q), -1)] = (np.flatnonzero(same), None)
+            for lab in np.unique(self._node_letters[same]):
+                out[(int(q), int(lab))] = (np.flatnonzero(same & (self._node_letters == lab)),
+                                           None)
+        return {k: (v[0], cKDTree(self.node_beliefs[v[0]])) for k, v in out.items()}
 
     @cached_property
     def _node_letters(self) -> np.ndarray:
@@ -180,9 +212,11 @@ class LearnedPolicy:
             return np.zeros(0, dtype=np.int64)
         return self.product.letters(self.node_beliefs)
 
-    def node_of(self, b: np.ndarray, q: int) -> int | None:
-        """The recorded node of ``(b, q)`` (after rounding), or None."""
-        return self._index.get(belief_key(b, q, self.merge_decimals))
+    def node_of(self, b: np.ndarray, q: int, letter: int | None = None) -> int | None:
+        """The recorded node of ``(b, q)`` (same label, equal after rounding), or None."""
+        if letter is None:
+            letter = int(self.product.letters(np.asarray(b, dtype=float)[None, :])[0])
+        return self._index.get(node_key(b, q, letter, self.merge_decimals))
 
     def _vector_values(self, b: np.ndarray, q: int, letter: int) -> np.ndarray:
         """``Q_r(b, q, a)`` for every product action from the vectors tagged ``(q, a, L(b))``."""
@@ -195,15 +229,16 @@ class LearnedPolicy:
         return out
 
     def _nearest(self, b: np.ndarray, q: int, letter: int) -> int | None:
-        same = self.node_q == q
-        if not same.any():
+        """The nearest recorded belief (Euclidean) with the same ``q``, preferring the same
+        label."""
+        grp = self._groups.get((q, letter)) or self._groups.get((q, -1))
+        if grp is None:
             return None
-        lab = same & (self._node_letters == letter)
-        cand = np.flatnonzero(lab if lab.any() else same)
-        d = ((self.node_beliefs[cand] - b) ** 2).sum(axis=1)
-        return int(cand[int(np.argmin(d))])
+        idx, tree = grp
+        return int(idx[int(tree.query(b)[1])])
 
-    def values(self, b: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray, int]:
+    def values(self, b: np.ndarray, q: int,
+               letter: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         """``(Q_r, Q_p, attractor)`` at ``(b, q)`` over all product actions (see module doc)."""
         b = np.asarray(b, dtype=float)
         if b.shape != (self.product.model.n_states,):
@@ -215,10 +250,11 @@ class LearnedPolicy:
             qr = self._vector_values(b, q, 0)
             qp = np.where(np.arange(nA) < self.product.n_model_actions, 1.0, np.nan)
             return qr, qp, -1
-        node = self.node_of(b, q)
+        if letter is None:
+            letter = int(self.product.letters(b[None, :])[0])
+        node = self.node_of(b, q, letter)
         if node is not None:
             return self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
-        letter = int(self.product.letters(b[None, :])[0])
         qr = self._vector_values(b, q, letter)
         near = self._nearest(b, q, letter)
         if near is None:
@@ -241,9 +277,11 @@ class LearnedPolicy:
             safe = known & (qp >= best - self.tau)
         return safe if safe.any() else known
 
-    def choose(self, b: np.ndarray, q: int, steps_since_accepting: int = 0) -> int:
-        """The product action index at ``(b, q)`` (see :meth:`act`)."""
-        qr, qp, attractor = self.values(b, q)
+    def choose(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
+               letter: int | None = None) -> int:
+        """The product action index at ``(b, q)`` (see :meth:`act`); ``letter`` is ``L(b)`` when
+        the caller knows it."""
+        qr, qp, attractor = self.values(b, q, letter)
         safe = self.safe_actions(qp, q)
         use_progress = not self.literal_paper_rules and not self.unconstrained
         if use_progress and attractor >= 0 and steps_since_accepting >= self.patience:
@@ -277,61 +315,146 @@ class LearnedPolicy:
     # -- execution -----------------------------------------------------------------------------
 
     def controller(self, product: Product | None = None, *, patience: int | None = None,
-                   filter_model: POMDP | None = None) -> Controller:
+                   filter_model: POMDP | None = None, epsilon: str = "verifier") -> Controller:
         """The executed policy (with progress) as a :class:`~toolkit.policy.Controller`.
 
         Memory is ``(steps since an accepting automaton state, tracked q, tracked belief)``; the
         tracked pair follows the Bayes filter of ``filter_model`` (default: the product's model)
-        so that ``next_memory`` knows whether the next automaton state is accepting.
+        so that the controller knows its own automaton state and progress counter.
+
+        ``epsilon`` says who resolves the epsilon-moves:
+
+        * ``"verifier"`` (default): the controller plays model actions only. It still takes
+          its own epsilon-moves, inside its memory (its choices depend on the tracked ``q``),
+          but the verifier treats the LDBA's jumps as its own choice
+          (:attr:`~toolkit.policy.Controller.epsilon_by_verifier`), so the verified figure is
+          ``P(belief sequence satisfies phi)`` under the policy's actions -- the satisfaction
+          probability of the policy. The policy's own run of the LDBA is one of the runs the
+          verifier considers, so this is never below the ``"policy"`` figure.
+        * ``"policy"``: the controller returns its epsilon-moves as product actions and the
+          verifier follows the policy's own run of the LDBA (a certificate: a lower bound of
+          the ``"verifier"`` figure, equal to it when the policy guesses the jumps right).
         """
+        if epsilon not in ("verifier", "policy"):
+            raise PolicyError(f"epsilon = {epsilon!r}: use 'verifier' or 'policy'")
         prod = product or self.product
         if product is not None:
             self.check(product)
         k = self.patience if patience is None else int(patience)
         filt = filter_model or prod.model
-        from toolkit.belief import update
         A = prod.n_model_actions
         progress = not self.literal_paper_rules and not self.unconstrained
+        T = [np.asarray(t.toarray() if hasattr(t, "toarray") else t, dtype=float)
+             for t in filt.T]
+        Z = np.asarray(filt.Z, dtype=float)
 
-        def start() -> Hashable:
-            b0 = (np.round(np.asarray(prod.initial_belief, float), KEY_DECIMALS) + 0.0).tobytes()
-            return (0, int(prod.initial_state), b0)
+        def bkey(b: np.ndarray) -> bytes:
+            return (np.round(np.asarray(b, float), KEY_DECIMALS) + 0.0).tobytes()
 
         pol = dataclasses.replace(self, patience=k) if k != self.patience else self
         # the choice depends on (b, q) and on whether the counter reached the patience only;
         # the tracked (q, b) update does not depend on the counter: both are memoised
         chosen: dict[tuple[Any, ...], int] = {}
         moved: dict[tuple[Any, ...], tuple[int, bytes]] = {}
+        resolved: dict[tuple[Any, ...], tuple[int, int, int]] = {}
 
-        def act(b: np.ndarray, q: int, m: Hashable) -> int:
-            c = 0 if not progress or bool(prod.is_accepting(q)) else int(m[0])  # type: ignore[index]
-            key = (*belief_key(b, q), c >= k)
+        accepting = frozenset(int(x) for x in prod.ldba.accepting)
+        letters: dict[bytes, int] = {}
+
+        def letter_of(b: np.ndarray, bb: bytes) -> int:
+            lab = letters.get(bb)
+            if lab is None:
+                lab = letters[bb] = int(prod.letters(np.asarray(b, dtype=float)[None, :])[0])
+            return lab
+
+        n_letters = 1 << prod.ldba.n_aps
+        table = (np.array([prod.ldba.step_batch(np.full(n_letters, q), np.arange(n_letters))
+                           for q in range(prod.ldba.n_states)], dtype=np.int64)
+                 if prod.ldba.n_aps <= 12 else None)
+
+        def delta(q: int, b: np.ndarray, bb: bytes) -> int:
+            if q == SINK:
+                return SINK
+            if table is not None:
+                return int(table[q, letter_of(b, bb)])
+            return int(prod.automaton_step(q, b[None, :])[0])
+
+        def counter(q: int, c: int) -> int:
+            return 0 if not progress or q in accepting else c
+
+        def choice(b: np.ndarray, bb: bytes, q: int, c: int) -> int:
+            key = (q, bb, c >= k)
             a = chosen.get(key)
             if a is None:
-                a = chosen[key] = pol.choose(b, q, c)
+                a = chosen[key] = pol.choose(b, q, c, letter_of(b, bb))
             return a
 
-        def nxt(m: Hashable, a: int, o: int) -> Hashable:
+        def resolve(m: Hashable) -> tuple[int, int, int]:
+            """(model action, own q after the policy's epsilon-moves, counter) at memory m."""
             c, q, bb = cast(tuple[int, int, bytes], m)
+            key = (q, bb, c >= k)
+            out = resolved.get(key)
+            if out is None:
+                b = np.frombuffer(bb, dtype=np.float64)
+                reset = counter(q, 1) == 0
+                a = choice(b, bb, q, 0 if reset else c)
+                for _ in range(prod.ldba.n_states + 1):  # epsilon-edges: no cycles
+                    if a < A:
+                        break
+                    q = prod.epsilon_actions[a - A][1]
+                    reset = reset or counter(q, 1) == 0
+                    a = choice(b, bb, q, 0 if reset else c)
+                else:
+                    raise PolicyError("the policy keeps choosing epsilon-moves")
+                out = resolved[key] = (a, q, int(reset))
+            return out[0], out[1], 0 if out[2] else c
+
+        def step(q: int, bb: bytes, a: int, o: int) -> tuple[int, bytes]:
             key = (q, bb, a, o)
             out = moved.get(key)
             if out is None:
                 b = np.frombuffer(bb, dtype=np.float64)
-                if a >= A:
-                    q2, b2 = prod.epsilon_actions[a - A][1], b
-                else:
-                    q2 = int(prod.automaton_step(q, b[None, :])[0]) if q != SINK else SINK
-                    try:
-                        b2 = update(filt, b, a, o)
-                    except ZeroProbabilityObservation:
-                        b2 = b
-                out = moved[key] = (int(q2), (np.round(b2, KEY_DECIMALS) + 0.0).tobytes())
-            q2 = out[0]
-            c2 = 0 if bool(prod.is_accepting(q2)) else min(int(c) + 1, k)
-            return (c2, *out)
+                q2 = delta(q, b, bb)
+                un = (b @ T[a]) * Z[a][:, o]
+                tot = float(un.sum())
+                b2 = un / tot if tot > 0 else b  # an impossible observation keeps the belief
+                out = moved[key] = (q2, bkey(b2))
+            return out
 
-        return Controller(prod, start() if progress else None, act, nxt if progress else None,
-                          False, None, f"learned policy (patience {k})")
+        def advance(c: int, q: int, bb: bytes, a: int, o: int) -> Hashable:
+            q2, bb2 = step(q, bb, a, o)
+            c2 = 0 if q2 in accepting else min(int(c) + 1, k)
+            return (c2, q2, bb2)
+
+        m0 = (0, int(prod.initial_state), bkey(prod.initial_belief))
+        if epsilon == "verifier" and progress:
+            def act_v(b: np.ndarray, q: int, m: Hashable) -> int:
+                return resolve(m)[0]  # the verifier's q is not the policy's: use the own one
+
+            def nxt_v(m: Hashable, a: int, o: int) -> Hashable:
+                if o < 0:
+                    return m  # the verifier's own epsilon-moves do not touch the memory
+                _, q, c = resolve(m)
+                return advance(c, q, cast(tuple[int, int, bytes], m)[2], a, o)
+
+            return Controller(prod, m0, act_v, nxt_v, True, None,
+                              f"learned policy (patience {k}, epsilon-moves by the verifier)")
+
+        def act(b: np.ndarray, q: int, m: Hashable) -> int:
+            c = counter(q, int(m[0])) if progress else 0  # type: ignore[index]
+            return choice(b, bkey(b), q, c)
+
+        def nxt(m: Hashable, a: int, o: int) -> Hashable:
+            c, q, bb = cast(tuple[int, int, bytes], m)
+            if a >= A:
+                q2 = prod.epsilon_actions[a - A][1]
+                c2 = 0 if bool(prod.is_accepting(q2)) else min(int(c) + 1, k)
+                return (c2, q2, bb)
+            return advance(c, q, bb, a, o)
+
+        if progress:
+            return Controller(prod, m0, act, nxt, False, None, f"learned policy (patience {k})")
+        return Controller(prod, None, act, None, False, None, "learned policy")
 
     def tracker(self, filter_model: POMDP | None = None) -> TrackingController:
         """A controller that tracks ``(b, q)`` from observations (for running in an environment)."""
@@ -553,7 +676,9 @@ __all__ = [
     "VERSION",
     "LearnedPolicy",
     "TrackingController",
+    "MERGE_DECIMALS",
     "belief_key",
+    "node_key",
     "is_trivial",
     "ldba_fingerprint",
     "load_policy",

@@ -3,7 +3,9 @@
 
 It learns, on the product belief MDP of a POMDP and the LDBA of an iLTL formula,
 
-* ``Q_p`` -- the maximal probability of the Büchi condition ``G F B x`` -- either by **exact
+* ``Q_p`` -- the maximal probability of the Büchi condition ``G F B x`` -- by default
+  (``qp="auto"``) two-discount values while the sampled graph is open and the exact analysis
+  once it is closed under the policy; explicitly either by **exact
   analysis of the sampled belief graph** (``qp="exact"``: the recorded product beliefs as the
   states of a finite MDP, accepting maximal end components, then maximal reachability; through
   :func:`verification.mdp.max_buchi`) or by the **two-discount scheme** of Bozkurt et al.
@@ -69,14 +71,22 @@ from typing import Any, Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.csgraph as csg
 import scipy.sparse.linalg as spla
 
 from toolkit.errors import ModelError
-from toolkit.learned import TIE, LearnedPolicy, belief_key, is_trivial
+from toolkit.learned import KEY_DECIMALS, MERGE_DECIMALS, TIE, LearnedPolicy, is_trivial
 from toolkit.product import Product
 from toolkit.sampler import ProductSampler
 
 log = logging.getLogger("iltl.learner")
+
+#: Q_r sweeps per iteration while the reachable frontier is not empty (warm-started).
+_EXPLORE_SWEEPS = 5
+#: Two-discount Q_p: value-iteration sweeps per iteration while exploring (warm-started).
+_QP_SWEEPS = 50
+#: Frontier nodes expanded per iteration (at least ``batch``), most likely first.
+_EXPAND = 256
 
 Mode = Literal["model-based", "sample-based"]
 QpMethod = Literal["exact", "two-discount"]
@@ -132,7 +142,7 @@ class _Graph:
         self.B = np.zeros((16, S))
         self.q = np.zeros(16, dtype=np.int64)
         self.n = 0
-        self.index: dict[tuple[int, bytes], int] = {}
+        self.index: dict[tuple[int, int, bytes], int] = {}
         self.pair_of = np.full((16, self.nA), -1, dtype=np.int64)
         self.pair_node: list[int] = []
         self.pair_action: list[int] = []
@@ -143,9 +153,13 @@ class _Graph:
         self.version = 0  # bumped on any change of nodes, pairs or counts
 
     def add(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Node ids of product beliefs ``(B[k], Q[k])``, new nodes for new keys
+        (:func:`toolkit.learned.node_key`: ``q``, label and rounded belief)."""
         ids = np.empty(B.shape[0], dtype=np.int64)
+        letters = self.product.letters(B) if B.shape[0] else np.zeros(0, dtype=np.int64)
+        R = np.round(np.asarray(B, dtype=float), self.decimals) + 0.0
         for k, (b, q) in enumerate(zip(B, Q, strict=True)):
-            key = belief_key(b, int(q), self.decimals)
+            key = (int(q), int(letters[k]), R[k].tobytes())
             i = self.index.get(key)
             if i is None:
                 i = self.n
@@ -255,11 +269,15 @@ def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
     return FiniteMDP(T, row_start, acc, labels), choice_of_pair, pair_of_choice
 
 
-def _two_discount(mdp: Any, gamma: float, gamma_b: float,
-                  max_iterations: int = 200) -> tuple[np.ndarray, np.ndarray]:
-    """Bozkurt et al.'s two-discount values on a finite MDP, by policy iteration (exact solves).
+def _two_discount(mdp: Any, gamma: float, gamma_b: float, max_iterations: int = 200,
+                  V0: np.ndarray | None = None,
+                  sweeps: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Bozkurt et al.'s two-discount values on a finite MDP: reward ``1 - gamma_B`` and discount
+    ``gamma_B`` on accepting states, ``0`` and ``gamma`` elsewhere.
 
-    Returns ``(V, Q)`` over states and choices."""
+    With ``sweeps > 0``: that many value-iteration sweeps from ``V0`` (warm start; used while the
+    graph still grows). Otherwise policy iteration with exact sparse solves, started from the
+    greedy choice of ``V0`` when given. Returns ``(V, Q)`` over states and choices."""
     n = mdp.n_states
     T = mdp.transitions
     cs = mdp.choice_state
@@ -267,7 +285,17 @@ def _two_discount(mdp: Any, gamma: float, gamma_b: float,
     r = np.where(acc, 1.0 - gamma_b, 0.0)
     d = np.where(acc, gamma_b, gamma)
     rs = mdp.row_start
+    if sweeps > 0:
+        V = np.zeros(n) if V0 is None else np.asarray(V0, dtype=float)
+        for _ in range(sweeps):
+            V = np.maximum.reduceat(r + d * (T @ V), rs[:-1])
+        return V, r + d * (T @ V)
     choice = rs[:-1].copy()
+    if V0 is not None:
+        Q0 = r + d * (T @ V0)
+        best0 = np.maximum.reduceat(Q0, rs[:-1])
+        idx = np.flatnonzero(Q0 >= best0[cs] - 1e-12)[::-1]
+        choice[cs[idx]] = idx
     V = np.zeros(n)
     for _ in range(max_iterations):
         Pp = T[choice]
@@ -287,6 +315,22 @@ def _two_discount(mdp: Any, gamma: float, gamma_b: float,
         new[improve] = first[improve]
         choice = new
     return np.asarray(V), np.asarray(r + d * (T @ V))
+
+
+def _mdp_values(model: Any, tol: float = 1e-9) -> np.ndarray:
+    """Optimal values of the fully observable MDP under ``model`` (value iteration): an upper
+    bound of the POMDP's value at every belief, ``V(b) <= b . V_MDP``."""
+    R = np.asarray(model.R, dtype=float)
+    gamma = float(model.discount)
+    T = [t for t in model.T]
+    V = np.zeros(R.shape[1])
+    for _ in range(100_000):
+        V2 = np.max(np.stack([R[a] + gamma * np.asarray(T[a] @ V) for a in range(len(T))]),
+                    axis=0)
+        if np.max(np.abs(V2 - V)) < tol * (1.0 - gamma):
+            return V2
+        V = V2
+    return V
 
 
 # -- the learner -----------------------------------------------------------------------------
@@ -318,8 +362,10 @@ class _Learner:
         self.lb = float(np.min(self.f.R)) / (1.0 - self.gamma)
         self.ub = float(np.max(self.f.R)) / (1.0 - self.gamma)
         self.tie = 0.0  # set by learn() from the precision
+        self.v_mdp = _mdp_values(self.f)
         self._plan_cache: tuple[Any, ...] = ()
         self._plan_version = -1
+        self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
         self.optimistic = True  # unexpanded beliefs: best case while exploring, worst at the end
         self.use_proxy = False  # ... or, after a run cut short, valued like their nearest belief
         self.proxy = np.zeros(0, dtype=np.int64)
@@ -393,7 +439,13 @@ class _Learner:
             V, choice = max_buchi(mdp)
             Q = mdp.transitions @ V
         else:
-            V, Q = _two_discount(mdp, self.gamma_p, self.gamma_b)
+            # warm start from the last values: the graph only grows, node ids are kept
+            V0 = np.full(mdp.n_states, 1.0 if self.optimistic else 0.0)
+            m = min(self.vp.size, N)
+            V0[:m] = self.vp[:m]
+            V0[N] = 1.0 if self.optimistic else 0.0
+            V, Q = _two_discount(mdp, self.gamma_p, self.gamma_b, V0=V0 if m else None,
+                                 sweeps=_QP_SWEEPS if self.exploring else 0)
             best = np.maximum.reduceat(Q, mdp.row_start[:-1])
             cs = mdp.choice_state
             idx = np.flatnonzero(Q >= best[cs] - 1e-12)[::-1]
@@ -485,11 +537,23 @@ class _Learner:
         _, best_pair = self.greedy(qr_old)
         J, parts, done, pn = self._plan()
         bp = best_pair[J]
+        src = J  # the node whose belief the successor's vector belongs to
         if self.use_proxy:
             px = self.proxy[J]
-            bp = np.where((bp < 0) & (px >= 0), best_pair[np.maximum(px, 0)], bp)
+            by_proxy = (bp < 0) & (px >= 0)
+            bp = np.where(by_proxy, best_pair[np.maximum(px, 0)], bp)
+            src = np.where(by_proxy, px, J)
+        # unexpanded successors: the fully observable MDP's value vector while exploring (an
+        # upper bound of the POMDP value that still points the way, unlike the constant
+        # max r / (1 - gamma)), the lower bound for the final values
         succ_vec = np.where((bp >= 0)[:, None], self.vec[np.maximum(bp, 0)],
-                            self.ub if self.optimistic else self.lb)
+                            self.v_mdp[None, :] if self.optimistic else self.lb)
+        if self.mode == "sample-based":
+            # an empirical vector, (n_o / n) / P(o | b, a) * g_{a,o}, is exact at its own belief
+            # only and can grow without bound elsewhere: pass on its value there, as a flat
+            # vector (the backup at the recorded belief is unchanged)
+            val = np.einsum("ms,ms->m", succ_vec, self.g.B[src])
+            succ_vec = np.broadcast_to(val[:, None], succ_vec.shape)
         new = self.vec.copy()
         for a, rows, pairs, zc, M in parts:
             if zc is None:  # epsilon: the successor's value, no reward, no discount
@@ -530,9 +594,11 @@ class _Learner:
 
     def reachable_frontier(self, act: np.ndarray) -> np.ndarray:
         """Unexpanded nodes reachable from the root under the policy's actions (greedy and
-        attractor)."""
+        attractor), most likely first: ordered by their discounted visit frequency from the
+        root under those actions (the trajectory-based exploration of Algorithm 1, in
+        expectation), then by age."""
         g = self.g
-        P, J = self.arrays()[:2]
+        P, J, W = self.arrays()[:3]
         N = g.n
         used = np.zeros(g.n_pairs, dtype=bool)
         ok = act >= 0
@@ -542,25 +608,34 @@ class _Learner:
         used[g.pair_of[np.flatnonzero(ok2), att[ok2]]] = True
         pn = np.asarray(g.pair_node, dtype=np.int64)
         e = used[P]
-        G = sp.csr_array((np.ones(int(e.sum())), (pn[P[e]], J[e])), shape=(N, N))
+        G = sp.csr_array((W[e], (pn[P[e]], J[e])), shape=(N, N))
         seen = np.zeros(N, dtype=bool)
-        seen[0] = True
-        todo = [0]
-        while todo:
-            i = todo.pop()
-            for j in G.indices[G.indptr[i]:G.indptr[i + 1]]:
-                if not seen[j]:
-                    seen[j] = True
-                    todo.append(int(j))
+        seen[csg.breadth_first_order(G, 0, directed=True, return_predecessors=False)] = True
         expanded = np.bincount(pn, minlength=N) > 0
-        return np.flatnonzero(seen & ~expanded)
+        frontier = np.flatnonzero(seen & ~expanded)
+        if frontier.size <= 1:
+            return frontier
+        # row-normalised (greedy and attractor may both be used), then a truncated
+        # discounted occupancy from the root
+        rs = np.asarray(G.sum(axis=1)).ravel()
+        Gt = (sp.diags_array(np.where(rs > 0, 1.0 / np.where(rs > 0, rs, 1.0), 0.0)) @ G).T
+        Gt = sp.csr_array(Gt)
+        x = np.zeros(N)
+        x[0] = 1.0
+        occ = x.copy()
+        for _ in range(64):
+            x = self.gamma * (Gt @ x)
+            occ += x
+            if x.sum() < 1e-12:
+                break
+        return frontier[np.lexsort((frontier, -occ[frontier]))]
 
 
 def learn(
     product: Product,
     *,
     mode: str = "model-based",
-    qp: str = "exact",
+    qp: str = "auto",
     filter_model: str = "given",
     samples: int = 100,
     tau: float | None = None,
@@ -568,7 +643,7 @@ def learn(
     batch: int = 8,
     max_iterations: int = 10_000,
     max_seconds: float = 60.0,
-    max_nodes: int = 20_000,
+    max_nodes: int | None = None,
     precision: float = 1e-6,
     sweeps: int = 50,
     stable_iterations: int = 3,
@@ -580,7 +655,7 @@ def learn(
     literal_paper_rules: bool = False,
     prior: float = 1e-3,
     estimate_samples: int = 200,
-    merge_decimals: int = 9,
+    merge_decimals: int | None = None,
     rng: np.random.Generator,
     progress: Progress = None,
     log_every: int = 50,
@@ -589,8 +664,10 @@ def learn(
 
     ``mode``: ``"model-based"`` (exact-expectation backups with the given model) or
     ``"sample-based"`` (``samples`` simulator draws per visit, eq. "empirical"). ``qp``:
-    ``"exact"`` or ``"two-discount"`` (with ``gamma`` and ``gamma_b``). ``filter_model``:
-    ``"given"`` or ``"estimated"`` (Dirichlet ``prior``, ``estimate_samples`` draws per pair).
+    ``"exact"``, ``"two-discount"`` (with ``gamma`` and ``gamma_b``) or ``"auto"`` (default:
+    two-discount while the sampled graph is open, exact once it is closed under the policy).
+    ``filter_model``: ``"given"`` or ``"estimated"`` (Dirichlet ``prior``, ``estimate_samples``
+    draws per pair).
     ``tau`` is the ``A_safe`` tolerance (default ``1e-6`` for exact ``Q_p``, ``1e-3`` for
     two-discount values, whose spread among value-preserving actions is of order
     ``1 - gamma_b`` times the delay). ``patience`` (default: steps after which the discount
@@ -598,10 +675,13 @@ def learn(
     the recorded beliefs, rem:1/rem:2) or ``"lp"`` (exact LP dominance), within each
     ``(q, a, label)`` group. ``progress``: ``True`` for a progress bar and log lines on
     stderr, or a function called with each log record (a dict); log records go to the
-    ``iltl.learner`` logger every ``log_every`` iterations. ``merge_decimals``: beliefs equal
-    after rounding to so many decimals are one recorded node (the default keeps distinct beliefs
-    apart; a coarse value such as 2 gives the sampled graph of a continuous belief space the
-    closed loops that the exact ``Q_p`` analysis needs, at the price of an approximation).
+    ``iltl.learner`` logger every ``log_every`` iterations. ``merge_decimals``: product beliefs with
+    the same ``q`` and label, equal after rounding to so many decimals, are one recorded node
+    (default 2 in model-based mode: finite belief sets with beliefs further apart are kept
+    exactly; a continuous belief space gets a graph with the closed loops that ``Q_p`` needs, at
+    the price of an approximation; default 9 in sample-based mode, whose backed-up vectors are
+    exact only at their own belief). ``max_nodes`` defaults to ``800 * max_seconds`` (2,000 to
+    200,000).
 
     For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
     :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values.
@@ -611,12 +691,16 @@ def learn(
         raise ModelError(f"learn needs a toolkit.product.Product, got {type(product).__name__}")
     if mode not in ("model-based", "sample-based"):
         raise ModelError(f"mode = {mode!r}: use 'model-based' or 'sample-based'")
-    if qp not in ("exact", "two-discount"):
-        raise ModelError(f"qp = {qp!r}: use 'exact' or 'two-discount'")
+    if qp not in ("auto", "exact", "two-discount"):
+        raise ModelError(f"qp = {qp!r}: use 'auto', 'exact' or 'two-discount'")
     if prune not in ("pointwise", "lp"):
         raise ModelError(f"prune = {prune!r}: use 'pointwise' or 'lp'")
     if not 0.0 <= epsilon <= 1.0:
         raise ModelError(f"epsilon = {epsilon!r}: must lie in [0, 1]")
+    if merge_decimals is None:
+        # the sample-based vector (n_o / n) / P(o | b, a) * g_{a,o} is exact at its own belief
+        # only; evaluated at another belief of a merged node it can grow without bound
+        merge_decimals = MERGE_DECIMALS if mode == "model-based" else KEY_DECIMALS
     if not 0 <= merge_decimals <= 15:
         raise ModelError(f"merge_decimals = {merge_decimals!r}: use 0..15")
     if samples < 1:
@@ -629,10 +713,20 @@ def learn(
     disc = float(model.discount)
     if not 0 < disc < 1:
         raise ModelError(f"the learner needs a discount in (0, 1), the model has {disc}")
-    if tau is None:
-        tau = 1e-6 if qp == "exact" else 1e-3
-    if tau < 0:
+    if tau is not None and tau < 0:
         raise ModelError(f"tau = {tau!r}: must be non-negative")
+
+    def tau_of(method: str) -> float:
+        return tau if tau is not None else (1e-6 if method == "exact" else 1e-3)
+
+    auto = qp == "auto"
+    # "auto": two-discount values while the sampled graph is open (they need no closed loops),
+    # exact analysis once nothing unexpanded is reachable under the policy
+    qp = "two-discount" if auto else qp
+    if max_nodes is None:  # about what the backups can sweep in the time budget
+        max_nodes = int(min(200_000, max(2_000, 800 * max_seconds)))
+    if max_nodes < 1:
+        raise ModelError(f"max_nodes = {max_nodes!r}: must be positive")
     if patience is None:
         patience = int(min(100_000, math.ceil(math.log(1e-4) / math.log(disc))))
     notes: list[str] = []
@@ -656,7 +750,7 @@ def learn(
                            bool(res.converged), mode, "none", "given", tuple(notes))
 
     L = _Learner(product, mode=mode, qp=qp, filter_model=filter_model, samples=samples,
-                 tau=tau, epsilon=epsilon, gamma_p=gamma, gamma_b=gamma_b, patience=patience,
+                 tau=tau_of(qp), epsilon=epsilon, gamma_p=gamma, gamma_b=gamma_b, patience=patience,
                  literal=literal_paper_rules, rng=rng, prior=prior,
                  estimate_samples=estimate_samples, merge_decimals=merge_decimals)
     # a value iteration stopped at residual `precision` is within precision/(1 - gamma) of its
@@ -672,11 +766,14 @@ def learn(
     last_sig: tuple[Any, ...] | None = None
     residual = float("inf")
     converged = False
+    explored = False
     it = 0
     while it < max_iterations:
         it += 1
         L.update_qp()
-        for _ in range(sweeps):
+        # while the graph still grows, a few sweeps (warm-started) steer the exploration; once
+        # nothing new is reachable, the values are swept to the precision
+        for _ in range(sweeps if explored else min(sweeps, _EXPLORE_SWEEPS)):
             residual = L.sweep()
             if residual < precision:
                 break
@@ -686,34 +783,39 @@ def learn(
         stable = stable + 1 if sig == last_sig else 0
         last_sig = sig
         frontier = L.reachable_frontier(act)
+        explored = frontier.size == 0
         elapsed = time.perf_counter() - t0
         if it % max(1, log_every) == 0 or it == 1:
             rec = _record(L, it, residual, elapsed, qr_pair)
             history.append(rec)
             emit(rec)
-        if (frontier.size == 0 and residual < precision and stable >= stable_iterations
+        if (explored and residual < precision and stable >= stable_iterations
                 and it >= min_iterations):
+            if auto and L.qp == "two-discount":
+                L.qp, L.tau = "exact", tau_of("exact")  # the graph is closed: exact Q_p
+                stable, last_sig = 0, None
+                continue
             converged = True
             break
         if elapsed > 0.8 * max_seconds:  # the rest of the budget is for the final values
             notes.append(f"stopped after max_seconds = {max_seconds}")
             break
         # -- lines 9-16 of Algorithm 1 for a batch of product beliefs --
-        if g.n >= max_nodes:
-            if "max_nodes" not in " ".join(notes):
-                notes.append(f"stopped recording new beliefs at max_nodes = {max_nodes}")
-            frontier = frontier[:0]
-        L.expand_nodes(frontier[:batch])
+        if g.n >= max_nodes and not explored:
+            # nothing more can be recorded, and what is reachable is not all recorded: the rest
+            # of the budget goes to the final values
+            notes.append(f"stopped recording new beliefs at max_nodes = {max_nodes}")
+            break
+        n_old = g.n  # `act` holds the lexicographic actions of these nodes
+        # the reachable frontier, most likely first: Algorithm 1's trajectories, in expectation
+        L.expand_nodes(frontier[:max(batch, _EXPAND)])
         if g.n < max_nodes:
             L.expand_nodes(np.array([current]))
-        visit = np.concatenate([[current], L.rng.integers(0, g.n, size=max(0, batch - 1))])
+        visit = np.concatenate([[current], L.rng.integers(0, n_old, size=max(0, batch - 1))])
         visit = visit[[g.expanded(int(i)) for i in visit]]
         if visit.size == 0:
             current = 0
             continue
-        qr_pair = L.qr_values()
-        L.update_qp()
-        act, _ = L.greedy(qr_pair)
         chosen = np.empty(visit.size, dtype=np.int64)
         for k, i in enumerate(visit):
             enabled = product.enabled_actions(int(g.q[i]))
@@ -738,7 +840,10 @@ def learn(
     else:
         notes.append(f"stopped after max_iterations = {max_iterations}")
 
+    if auto and not converged and L.qp == "exact":
+        L.qp, L.tau = "two-discount", tau_of("two-discount")  # open graph: no closed loops
     # final values: unexpanded beliefs count as worst cases (no satisfaction, lowest reward)
+    L.exploring = False
     L.optimistic = False
     L.qr_values()
     L.vec[:] = L.lb  # forget the optimism: the final values rise from the pessimistic bound
@@ -757,7 +862,7 @@ def learn(
             break
     L.update_qp()
     qr_pair = L.qr_values()
-    policy = _make_policy(L, qr_pair, prune, patience, tau,
+    policy = _make_policy(L, qr_pair, prune, patience, L.tau,
                           {"mode": mode, "filter_model": L.sampler.filter_kind,
                            "samples": samples, "epsilon": epsilon})
     rec = _record(L, it, residual, time.perf_counter() - t0, qr_pair)
@@ -768,7 +873,7 @@ def learn(
     return LearnResult(
         policy, value, float(L.vp[0]) if L.vp.size else 0.0, it, int(policy.alphas.shape[0]),
         int(g.records), int(g.n), float(residual), time.perf_counter() - t0, converged, mode,
-        "literal" if literal_paper_rules else qp, L.sampler.filter_kind, tuple(notes),
+        "literal" if literal_paper_rules else L.qp, L.sampler.filter_kind, tuple(notes),
         tuple(history),
     )
 

@@ -1,0 +1,52 @@
+"""The learner on a continuous belief space: the noisy grid world and the paper's formula.
+
+Its reachable beliefs are not finite (noisy position sensor), so the learner's graph is a coarse
+abstraction and its Q_p an approximation; the judge is Monte Carlo verification of the policy's
+own controller (verification.montecarlo, horizon 200), with a fixed seed and a one-sided 99%
+Clopper-Pearson bound. The heuristic "north, then east, then stay" reaches about 0.96 there.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from automata.translator import translate
+from toolkit.domains import gridworld
+from toolkit.learner import learn
+from toolkit.policy import BeliefPolicy, as_controller
+from toolkit.product import product
+from verification.montecarlo import verify_montecarlo
+
+PAPER = "F G (P(hazard) < 0.1) | F G (P(goal) > 0.8)"
+
+
+def _heuristic(model) -> BeliefPolicy:  # type: ignore[no-untyped-def]
+    north, east, stay = (model.action_index(a) for a in ("north", "east", "stay"))
+
+    def batch(B: np.ndarray) -> np.ndarray:
+        cell = np.argmax(np.atleast_2d(B), axis=1)
+        x, y = cell % 4, cell // 4
+        return np.where(y < 3, north, np.where(x < 3, east, stay))
+
+    return BeliefPolicy(lambda b: int(batch(b)[0]), batch=batch)
+
+
+def test_noisy_grid_world_paper_formula() -> None:
+    model = gridworld()
+    P = product(model, translate(PAPER))
+    t0 = time.perf_counter()
+    res = learn(P, rng=np.random.default_rng(0), max_seconds=10)
+    assert time.perf_counter() - t0 < 10 + 5  # the budget holds (final values included)
+    runs = 400
+    v = verify_montecarlo(P, as_controller(res.policy, P), runs=runs, horizon=200,
+                          rng=np.random.default_rng(11), confidence=0.98)
+    # the two-sided 98% interval's lower end is the one-sided 99% Clopper-Pearson bound
+    assert v.lower >= 0.9, v
+    h = verify_montecarlo(P, _heuristic(model), runs=runs, horizon=200,
+                          rng=np.random.default_rng(11), confidence=0.98)
+    assert v.upper >= h.lower  # not significantly worse than the heuristic
+    # the learner's own estimate is an approximation, but not a vacuous one
+    assert abs(res.satisfaction - v.value) <= 0.1, (res.satisfaction, v.value)
+    assert res.qp == "two-discount"  # the graph never closes: no exact Q_p
