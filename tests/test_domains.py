@@ -566,6 +566,23 @@ def test_exact_landmark_gridworld_has_finite_beliefs() -> None:
         exact_landmark_gridworld(landmarks=())
 
 
+def test_exits_gridworld_absorbs_and_reads_exactly_at_hazard_and_goal() -> None:
+    from toolkit.domains import DOMAINS, exits_gridworld
+
+    m = exits_gridworld()
+    check_valid(m)
+    assert DOMAINS["gridworld-exits"] is exits_gridworld
+    for region in ("hazard", "goal"):
+        (s,) = m.region(region)
+        for a in range(m.n_actions):
+            assert m.T_dense()[a][s, s] == 1.0  # absorbing
+            assert m.Z[a][s, s] == 1.0  # read exactly on arrival
+    # elsewhere the sensor is noisy, as in the plain grid world
+    plain = gridworld()
+    (start,) = m.region("start")
+    np.testing.assert_array_equal(m.Z[0][start + 1], plain.Z[0][start + 1])
+
+
 @pytest.mark.parametrize(
     ("kwargs", "param"),
     [

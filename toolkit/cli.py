@@ -36,8 +36,8 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "model",
         metavar="MODEL",
-        help="a .pomdp file, or a built-in domain: tiger, gridworld, tag, rocksample "
-        "(rocksample:N,K for other sizes)",
+        help="a .pomdp file, or a built-in domain: tiger, gridworld, gridworld-exits, tag, "
+        "rocksample (rocksample:N,K for other sizes)",
     )
     p.add_argument(
         "--renormalize",
@@ -67,8 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run the pipeline on the built-in grid world and explain it")
     _common(p)
-    p.add_argument("--budget", type=float, default=25.0,
-                   help="learning time in seconds (default 25)")
+    p.add_argument("--budget", type=float, default=20.0,
+                   help="learning time in seconds (default 20)")
     p.add_argument("--runs", type=int, default=2000,
                    help="Monte Carlo runs per policy (default 2000)")
     p.add_argument("-o", "--output", type=Path,
@@ -179,8 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--sample-based", dest="mode", action="store_const",
                       const="sample-based", help="backups from sampled observations only")
     p.set_defaults(mode="model-based")
-    p.add_argument("--qp", choices=["exact", "two-discount"], default="exact",
-                   help="how the satisfaction value Q_p is computed (default exact)")
+    p.add_argument("--qp", choices=["auto", "exact", "two-discount"], default="auto",
+                   help="how the satisfaction value Q_p is computed: exact analysis of the "
+                   "sampled belief graph, the two-discount scheme, or auto (two-discount while "
+                   "the graph is open, exact once it is closed; the default)")
     p.add_argument("--estimate-model", action="store_true",
                    help="filter beliefs with a model estimated from simulator data")
     p.add_argument("--budget", type=float, default=60.0, metavar="SECONDS",
@@ -210,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("domain", help="write a built-in domain as a .pomdp file")
     p.add_argument(
-        "name", metavar="NAME", help="tiger, gridworld, tag, rocksample or rocksample:N,K"
+        "name", metavar="NAME",
+        help="tiger, gridworld, gridworld-exits, tag, rocksample or rocksample:N,K"
     )
     p.add_argument("-o", "--output", type=Path, required=True, help="the .pomdp file to write")
     _common(p)

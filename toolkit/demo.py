@@ -1,6 +1,7 @@
 """``iltl demo``: the whole pipeline on the built-in grid world, with the paper's formula.
 
-1. the model (a noisy grid world with a hazard and a goal), written as ``.pomdp`` and read back;
+1. the model (a noisy grid world whose hazard and goal end the task,
+   :func:`toolkit.domains.exits_gridworld`), written as ``.pomdp`` and read back;
 2. the paper's example constraint ``F G (P(hazard) < 0.1) | F G (P(goal) > 0.8)``, translated
    to an LDBA and drawn as SVG;
 3. the constrained learner (the paper's Algorithm 1, corrected);
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.cassandra import read_pomdp, write_pomdp
-from toolkit.domains import gridworld
+from toolkit.domains import exits_gridworld
 from toolkit.model import POMDP
 from toolkit.policy import BeliefPolicy
 
@@ -46,7 +47,7 @@ def _row(name: str, ex: Any, mc: Any, rew: Any) -> str:
     return f"   {name:<12} {exact:<18} {monte:<26} {rew.mean:>8.3f} ± {rew.upper - rew.mean:.3f}"
 
 
-def run_demo(seed: int = 0, budget: float = 25.0, output: Path | None = None,
+def run_demo(seed: int = 0, budget: float = 20.0, output: Path | None = None,
              runs: int = 2000) -> int:
     from automata.draw import available_renderers, render
     from automata.ldba import check_ldba
@@ -60,12 +61,12 @@ def run_demo(seed: int = 0, budget: float = 25.0, output: Path | None = None,
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    model = gridworld()
+    model = exits_gridworld()
     print(f"iltl demo: learn and verify a policy under an iLTL constraint (seed {seed})\n")
     print(f"1. model    {model}")
     print(f"            hazard = {[model.states[i] for i in model.region('hazard')]}, "
-          f"goal = {[model.states[i] for i in model.region('goal')]}; noisy position sensor "
-          "with two landmarks")
+          f"goal = {[model.states[i] for i in model.region('goal')]} (both absorbing); "
+          "noisy position readings except at landmarks, hazard and goal")
     with tempfile.TemporaryDirectory() as tmp:
         where = output or Path(tmp)
         where.mkdir(parents=True, exist_ok=True)
@@ -87,14 +88,14 @@ def run_demo(seed: int = 0, budget: float = 25.0, output: Path | None = None,
             print(f"            diagram: {svg if output else 'ldba.svg (use -o DIR to keep it)'}")
         prod = product(model, ldba)
 
-        print(f"3. learn    Algorithm 1, model-based, exact Q_p, budget {budget:g} s ...")
+        print(f"3. learn    Algorithm 1, model-based, budget {budget:g} s ...")
         res = learn(prod, rng=rng, max_seconds=budget)
         print(f"            {res.summary()}")
         if output:
             res.policy.save(where / "policy.json")
             print(f"            saved {where / 'policy.json'}")
 
-        exact_seconds = min(8.0, max(1.0, budget / 3))
+        exact_seconds = min(5.0, max(1.0, budget / 4))
         print(f"4. verify   exact (budget {exact_seconds:g} s each) and Monte Carlo ({runs} runs, "
               "200 steps)")
         print(f"   {'policy':<12} {'P(phi) exact':<18} {'P(phi) Monte Carlo 99%':<26} "
@@ -109,12 +110,19 @@ def run_demo(seed: int = 0, budget: float = 25.0, output: Path | None = None,
             rows.append((name, ex, mc, rew))
             print(_row(name, ex, mc, rew))
             ok = ok and ex.lower <= ex.upper and mc.lower <= mc.value <= mc.upper
-    print("   exact: sound bounds on the belief graph explored within the budget (beliefs of "
-          "this noisy model never repeat, so the bounds stay wide); Monte Carlo: runs judged by "
-          "an accepting state in the last 100 of 200 steps.")
-    learned_mc, heuristic_mc = rows[0][2], rows[1][2]
-    verdict = ("as good as or better than" if learned_mc.upper >= heuristic_mc.lower
-               else "WORSE than")
-    print(f"   the learned policy is {verdict} the hand-written one on P(phi) (Monte Carlo).")
+    print("   exact: sound bounds from the belief graph explored within the budget (the "
+          "unexplored part counted as failing, then as satisfying);")
+    print("   Monte Carlo: runs of the true POMDP, judged by an accepting LDBA state in the last "
+          "100 of 200 steps; reward: mean discounted return of 500 runs.")
+    (_, l_ex, l_mc, _), (_, h_ex, h_mc, _) = rows
+    if l_ex.lower > h_ex.upper:
+        verdict = "satisfies phi more often than the hand-written one (exact bounds disjoint)"
+    elif l_mc.lower > h_mc.upper:
+        verdict = "satisfies phi more often than the hand-written one (Monte Carlo)"
+    elif l_mc.upper < h_mc.lower:
+        verdict = "satisfies phi LESS often than the hand-written one (Monte Carlo)"
+    else:
+        verdict = "and the hand-written one are not told apart on P(phi) by these runs"
+    print(f"   the learned policy {verdict}.")
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0 if ok else 1

@@ -5,8 +5,9 @@
   ``RockSample_{4_4,5_5,5_7,7_8}.pomdp`` for those sizes.
 * :func:`tag` -- Pineau, Gordon & Thrun (2003); equals ``tag-avoid.pomdp`` except for 16 rows
   of T where that file breaks its own rule (see :mod:`toolkit.domains.tag`).
-* :func:`gridworld`, :func:`exact_landmark_gridworld` -- a noisy grid with ``hazard`` and
-  ``goal`` regions for belief constraints.
+* :func:`gridworld`, :func:`exact_landmark_gridworld`, :func:`exits_gridworld` -- a noisy grid
+  with ``hazard`` and ``goal`` regions for belief constraints (the last one, where hazard and
+  goal end the task, is the demo's).
 
 :data:`DOMAINS` maps a domain's name to its constructor (all arguments have defaults), for
 ``iltl domain NAME``.
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from toolkit.domains.gridworld import exact_landmark_gridworld, gridworld
+from toolkit.domains.gridworld import exact_landmark_gridworld, exits_gridworld, gridworld
 from toolkit.domains.rocksample import rocksample
 from toolkit.domains.tag import tag
 from toolkit.domains.tiger import tiger
@@ -28,11 +29,13 @@ DOMAINS: dict[str, Callable[..., POMDP]] = {
     "rocksample": rocksample,
     "tag": tag,
     "gridworld": gridworld,
+    "gridworld-exits": exits_gridworld,
 }
 
 __all__ = [
     "DOMAINS",
     "exact_landmark_gridworld",
+    "exits_gridworld",
     "gridworld",
     "rocksample",
     "tag",

@@ -221,3 +221,23 @@ def exact_landmark_gridworld(
         name=name,
         **kwargs,
     )
+
+
+def exits_gridworld(slip: float = 0.1, sensor_accuracy: float = 0.8,
+                    discount: float = 0.95) -> POMDP:
+    """The demo's grid world: :func:`gridworld` whose hazard and goal end the task.
+
+    The 4x4 grid of :func:`gridworld` (hazard at (1, 2), goal at (3, 3), noisy readings, exact
+    readings at the landmarks (0, 3) and (3, 0)), with the hazard and the goal absorbing and
+    read exactly: a robot in the hazard stays there, and knows it. Under the paper's formula
+    ``F G (P(hazard) < 0.1) | F G (P(goal) > 0.8)`` a policy's satisfaction probability is then
+    the probability of reaching the goal rather than the hazard (in the plain
+    :func:`gridworld` the robot keeps slipping out of the goal, so no policy keeps
+    ``P(goal) > 0.8`` for ever). Beliefs are continuous until absorption.
+    """
+    return gridworld(
+        4, 4, hazard=((1, 2),), goal=((3, 3),),
+        landmarks=((0, 3), (3, 0), (1, 2), (3, 3)), slip=slip,
+        sensor_accuracy=sensor_accuracy, discount=discount,
+        absorbing=((1, 2), (3, 3)), name="gridworld-exits",
+    )
