@@ -17,10 +17,14 @@ Esparza, Jaax and Křetínský (CAV 2016) behind Owl's ``ltl2ldba``:
 Letters are never enumerated: ``af`` is computed symbolically as a BDD over letter variables
 and next-state variables, and the successors of a state are the cofactors of that BDD over the
 letter variables (one per distinct successor). Reductions that preserve the language: syntactic
-safety and co-safety states go straight to the accepting component (no jump), jumps whose
-target language is included in another jump's are dropped, states that cannot reach an
-accepting cycle are removed, bisimilar states are merged, and a universal self-loop whose only
-jump leads to a prefix-independent target is replaced by that target.
+safety and co-safety states go straight to the accepting component (no jump), state formulas
+drop atoms made redundant by known implications, jumps are computed per disjunct (a set of
+temporal atoms with its whole letter condition), GF obligations implied by a target's safety
+part are dropped, jumps whose target language is included in another jump's are dropped,
+states that cannot reach an accepting cycle are removed, accepting marks that every cycle
+through them can do without are removed, bisimilar states are merged, and a universal
+self-loop whose only jump leads to a prefix-independent target is replaced by that target.
+None of them adds nondeterminism or changes when a jump may be taken.
 """
 
 from __future__ import annotations
@@ -448,6 +452,7 @@ class _Symbolic:
         self._tvar: dict[int, Any] = {}
         self._succ: dict[Any, list[tuple[Any, Any]]] = {}
         self._norm: dict[Any, Any] = {}
+        self._care: dict[tuple[tuple[str, int], ...], tuple[dict[str, Any], dict[str, Any]]] = {}
         self._letter_map = {f"p{i}": self.bdd.var(f"a{i}") for i in range(n_aps)}
 
     def tvar(self, j: int) -> Any:
@@ -580,8 +585,45 @@ class _Symbolic:
                                     len(self.bdd.support(fa)), fa.dag_size):
                                 fa = fb
                         f = fa
+            f = self._eliminate(f, atoms)
         self._norm[u] = f
         self._norm[f] = f
+        return f
+
+    def _eliminate(self, f: Any, atoms: list[tuple[str, int]]) -> Any:
+        """Drop atoms that ``f`` does not need on the valuations the known implications
+        allow: with ``C`` the conjunction of ``i -> j`` over the implied pairs that involve
+        atom ``v``, ``v`` goes when ``f[v := b] & C == f & C`` (same language, as ``C`` holds
+        on every word; a restriction of a monotone function stays monotone).
+        ``(FGa | GFb) & (FGc | GFa) & (GFb | Fa)`` loses ``Fa`` this way (``FGa -> Fa``),
+        and ``a & G a`` the letter ``a``."""
+        core, bdd = self.core, self.bdd
+        key = tuple(atoms)
+        cached = self._care.get(key)
+        if cached is None:
+            care: dict[str, Any] = {}
+            values: dict[str, set[bool]] = {}
+            for vi, i in atoms:
+                for vj, j in atoms:
+                    if i != j and core.implies(i, j):
+                        c = ~bdd.var(vi) | bdd.var(vj)
+                        care[vi] = care.get(vi, self.true) & c
+                        care[vj] = care.get(vj, self.true) & c
+                        # A stronger atom may go false (G a | F G a), a weaker one true.
+                        values.setdefault(vi, set()).add(False)
+                        values.setdefault(vj, set()).add(True)
+            cached = self._care[key] = (care, values)
+        care, values = cached
+        for v, _ in atoms:
+            c = care.get(v)
+            if c is None:
+                continue
+            base = f & c
+            for value in sorted(values[v]):
+                g = bdd.let({v: value}, f)
+                if g != f and g & c == base:
+                    f = g
+                    break
         return f
 
     def compose_atoms(self, u: Any, fn: Any) -> Any:
@@ -890,31 +932,53 @@ class _Builder:
         unique: dict[tuple[Any, frozenset[Any]], _Acc] = {}
         for t in targets:
             unique.setdefault((t.safety, frozenset(t.obligations)), t)
-        return _undominated(sym, list(unique.values()))
+        return _undominated(sym, list(unique.values()), self._safety_implies_gf)
 
     def _cubes(self, u: Any, limit: int = 64) -> list[Any] | None:
-        """The positive parts of the BDD paths of ``u``, minimal ones only (None: too many)."""
+        """``u`` as a disjunction of ``T & P_T`` (None: too many), for the sets ``T`` of
+        temporal atoms on the positive parts of its BDD paths: ``P_T`` is ``u`` with the atoms
+        of ``T`` true and the others false, a condition on the current letter only. ``u`` is
+        monotone in its temporal atoms, so every valuation satisfying it satisfies the
+        disjunct of the positive part of its path. Letter conditions are not split further:
+        ``(a | b) & G c`` is one disjunct, not two. Disjuncts implied by a smaller one go."""
         bdd, sym = self.bdd, self.sym
-        found: list[tuple[frozenset[str], Any]] = []
-        stack: list[tuple[Any, frozenset[str], Any]] = [(u, frozenset(), sym.true)]
-        while stack:
-            f, lits, cube = stack.pop()
+        memo: dict[Any, set[frozenset[str]] | None] = {}
+
+        def sets(f: Any) -> set[frozenset[str]] | None:
             if f == sym.false:
-                continue
+                return set()
             if f == sym.true:
-                found.append((lits, cube))
-                if len(found) > limit:
-                    return None
-                continue
+                return {frozenset()}
+            if f in memo:
+                return memo[f]
             var = f.var
-            v = bdd.var(var)
-            hi_cube = cube & v
-            lo_cube = cube if var[0] == "t" else cube & ~v  # drop negated temporal atoms
-            lo_lits = lits if var[0] == "t" else lits | {"!" + var}
-            stack.append((bdd.let({var: False}, f), lo_lits, lo_cube))
-            stack.append((bdd.let({var: True}, f), lits | {var}, hi_cube))
-        minimal = [c for lits, c in found if not any(o < lits for o, _ in found)]
-        return list(dict.fromkeys(minimal))
+            hi = sets(bdd.let({var: True}, f))
+            lo = sets(bdd.let({var: False}, f))
+            out: set[frozenset[str]] | None = None
+            if hi is not None and lo is not None:
+                out = {t | {var} for t in hi} if var[0] == "t" else set(hi)
+                out |= lo
+                if len(out) > limit:
+                    out = None
+            memo[f] = out
+            return out
+
+        found = sets(u)
+        if found is None:
+            return None
+        parts: dict[frozenset[str], Any] = {}
+        for t in sorted(found, key=lambda t: (len(t), sorted(t))):
+            sub = {v: v in t for v in bdd.support(u) if v[0] == "t"}
+            parts[t] = bdd.let(sub, u) if sub else u
+        out = []
+        for t, cond in parts.items():
+            if any(o < t and (cond & ~c) == sym.false for o, c in parts.items()):
+                continue
+            cube = cond
+            for v in t:
+                cube &= bdd.var(v)
+            out.append(cube)
+        return list(dict.fromkeys(out))
 
     def _cube_jumps(self, u: Any) -> list[_Acc]:
         sym = self.sym
@@ -927,7 +991,7 @@ class _Builder:
             )
         targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
         self._guess_x(u, mus, inside, 0, frozenset(), targets)
-        return _undominated(sym, list(targets.values()))
+        return _undominated(sym, list(targets.values()), self._safety_implies_gf)
 
     def _guessable(self, u: Any) -> tuple[list[int], dict[int, set[int]]]:
         """mu-subformulas worth guessing, each with the nu-subformulas inside it.
@@ -1011,6 +1075,18 @@ class _Builder:
         if stronger != sym.false:
             self._guess_y(u, xs, cand, k + 1, ys | {y}, stronger, memo_nu, targets)
 
+    def _safety_implies_gf(self, safety: Any, c: int) -> bool:
+        """Whether the safety part implies ``G F c`` (then the obligation ``c`` adds
+        nothing: ``G a ; GF[F a]`` is ``G a``): every minimal cube of it has a temporal atom
+        that implies ``G F c``."""
+        cubes = self._cubes(safety)
+        if not cubes:
+            return False
+        core, sym = self.core, self.sym
+        gfc = core.G(core.F(c))
+        return all(any(core.implies(j, gfc) for j in sym.temporal_support(cube))
+                   for cube in cubes)
+
     def _jump_target(self, xs: frozenset[int], ys: frozenset[int], safety: Any) -> _Acc | None:
         core, sym = self.core, self.sym
         if safety == sym.false:
@@ -1034,14 +1110,16 @@ class _Builder:
             c for c in obligations
             if not any(d != c and stronger(d, c) and not (stronger(c, d) and d > c)
                        for d in obligations)
+            and not self._safety_implies_gf(safety, c)
         ))
         if not strongest:
             return _Acc(safety, (), 0, sym.true, True)
         return _Acc(safety, strongest, 0, self._fresh(strongest[0]), True)  # as above
 
 
-def _undominated(sym: _Symbolic, targets: list[_Acc]) -> list[_Acc]:
-    """Drop jump targets whose language is included in another target's language."""
+def _undominated(sym: _Symbolic, targets: list[_Acc], safety_gf: Any = None) -> list[_Acc]:
+    """Drop jump targets whose language is included in another target's language
+    (``safety_gf(safety, c)``: a sound check that a safety part implies ``G F c``)."""
     core = sym.core
 
     def implies(a: Any, b: Any) -> bool:
@@ -1051,6 +1129,7 @@ def _undominated(sym: _Symbolic, targets: list[_Acc]) -> list[_Acc]:
         if not implies(t1.safety, t2.safety):
             return False
         return all(any(core.implies(c1, core.F(c2)) for c1 in t1.obligations)
+                   or (safety_gf is not None and safety_gf(t1.safety, c2))
                    for c2 in t2.obligations)
 
     keep: list[_Acc] = []
@@ -1205,12 +1284,44 @@ def graph_of(ldba: LDBA) -> _Graph:
     )
 
 
+def _thin_acceptance(g: _Graph) -> _Graph:
+    """Make an accepting state non-accepting when every cycle through it also passes through
+    another accepting state: a run visits it infinitely often only if it visits those
+    infinitely often, so the accepting runs are exactly the same (same graph, same runs, so
+    no effect on the product with an MDP). Rounds completed on entering a state whose only
+    way back passes an accepting state then merge with their non-accepting twins."""
+    acc = set(g.accepting)
+    succ = [sorted({t for _, t in es}) for es in g.edges]
+    for q in sorted(acc, reverse=True):
+        blocked = acc - {q}
+        seen: set[int] = set()
+        todo = [t for t in succ[q] if t not in blocked]
+        on_cycle = False
+        while todo:
+            p = todo.pop()
+            if p == q:
+                on_cycle = True
+                break
+            if p in seen:
+                continue
+            seen.add(p)
+            todo.extend(t for t in succ[p] if t not in blocked and t not in seen)
+        if not on_cycle:
+            acc.discard(q)
+    if acc == g.accepting:
+        return g
+    return _Graph(g.edges, g.eps, acc, g.initial_component, g.initial, g.names, g.free)
+
+
 def reduce_graph(g: _Graph, bdd: Any) -> _Graph:
-    """The language-preserving reductions: trim, merge bisimilar states, skip waiting states."""
-    g = _trim(g, bdd)
-    g = _bisimulation(g, bdd)
+    """The language-preserving reductions: trim, thin the accepting set, merge bisimilar
+    states, skip waiting states."""
+    # Merge first: a state on no cycle can then still join an accepting twin (``a & G a``
+    # with ``G a``) before thinning takes its mark and lets it join a non-accepting one.
+    g = _bisimulation(_trim(g, bdd), bdd)
+    g = _bisimulation(_thin_acceptance(g), bdd)
     g = _skip_prefix_independent(g, bdd)
-    return _bisimulation(g, bdd)
+    return _bisimulation(_thin_acceptance(g), bdd)
 
 
 def ldba_of(g: _Graph, template: LDBA) -> LDBA:
@@ -1303,13 +1414,15 @@ def translate(
     from automata.syntax import to_text
 
     builder.aps_text = [_ap_text(to_text(a)) for a in aps]
-    names = [_describe(builder, k) for k in builder.keys]
     free = {q for q, k in enumerate(builder.keys)
             if isinstance(k, _Acc) and k.safety == sym.true}  # GF-only: prefix independent
+    # Names are the builder's state numbers until the reductions are done: only the states
+    # that survive them are described (describing a state costs BDD walks).
     g = _Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
-               names, free)
+               [str(q) for q in range(len(builder.keys))], free)
     if reduce:
         g = reduce_graph(g, bdd)
+    g.names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
     template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
                     str(phi))
     return ldba_of(g, template)

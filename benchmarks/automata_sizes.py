@@ -68,6 +68,7 @@ def main() -> None:
         ours_total = owl_total = 0
         worst = 0.0
         failures = 0
+        rows785 = []
         for r in data:
             n, sec, err = _run(r["formula"], args.state_limit)
             worst = max(worst, sec)
@@ -75,6 +76,15 @@ def main() -> None:
                 failures += 1
             ours_total += n or 0
             owl_total += r["properties"]["size"]
+            rows785.append((n, r["properties"]["size"], sec, r["formula"]))
+        if args.details:
+            # The 785 set is long: only the formulas where we are larger than Owl, worst first.
+            print(f"\nOWL-785, where ours > Owl\n{'ours':>5} {'owl':>5} {'sec':>6}  formula")
+            for n, owl, sec, f in sorted(rows785, key=lambda x: (x[1] - (x[0] or 0), x[3])):
+                if n is None or n > owl:
+                    print(f"{n if n is not None else 'limit':>5} {owl:>5} {sec:>6.2f}  {f}")
+        slow = max(rows785, key=lambda x: x[2])
+        print(f"\nslowest of the 785: {slow[2]:.2f} s, {slow[0]} states: {slow[3]}")
         summary.append((f"OWL-785 ({failures} over limit)", len(data), ours_total, owl_total,
                         None, worst))
     print(f"\n{'set':<28} {'formulas':>8} {'ours':>7} {'owl SEJK16':>11} {'spot -B':>8} "

@@ -183,3 +183,127 @@ def test_syntactic_implications_are_sound():
                         assert evaluate(fj, letter_sets(pre, props), letter_sets(loop, props)), (
                             f"{fi} does not imply {fj} on {pre} ({loop})^w")
     assert claimed > 50
+
+
+def _agree_on_own_aps(phi: fm.Formula, rng: np.random.Generator, n_words: int) -> None:
+    """Translate ``phi`` (any propositions) and compare with the evaluator on random lassos."""
+    auto = translate(phi)
+    check_ldba(auto)
+    k = len(auto.aps)
+    for _ in range(n_words):
+        pre = rng.integers(0, 1 << k, size=int(rng.integers(0, 5))).tolist()
+        loop = rng.integers(0, 1 << k, size=int(rng.integers(1, 5))).tolist()
+
+        def sets(word: list[int]) -> list[set[fm.Formula]]:
+            return [{p for i, p in enumerate(auto.aps) if x >> i & 1} for x in word]
+
+        expected = evaluate(phi, sets(pre), sets(loop))
+        assert auto.accepts(pre, loop) == expected, f"{phi} on {pre} ({loop})^w"
+
+
+def test_benchmark_formulas_match_evaluator():
+    # The Dwyer and parametrised formulas exercise the size reductions (letter conditions kept
+    # whole in jump disjuncts, thinned acceptance, redundant GF obligations, atom elimination).
+    import json
+
+    from tests.conftest import shared_path
+
+    table = json.loads(shared_path("automata-sizes", "owl_spot_sizes.json").read_text())
+    rng = np.random.default_rng(4)
+    for row in table:
+        _agree_on_own_aps(parse(row["formula"]), rng, 25)
+
+
+@pytest.mark.parametrize(
+    "small, big",
+    [("F G a", "F G a & G F a"), ("G a", "G a & G F a"), ("F G a", "a & F G a | F G a"),
+     ("(F G a | G F b) & (F G c | G F a)", "(F G a | G F b) & (F G c | G F a) & (G F b | F a)")],
+)
+def test_equivalent_formulas_get_no_larger_automata(small, big):
+    # Each pair has one language: redundant obligations and atoms must not cost states.
+    a, b = translate(parse(small)), translate(parse(big))
+    assert a.aps == b.aps
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        pre = rng.integers(0, 1 << len(a.aps), size=int(rng.integers(0, 4))).tolist()
+        loop = rng.integers(0, 1 << len(a.aps), size=int(rng.integers(1, 4))).tolist()
+        assert a.accepts(pre, loop) == b.accepts(pre, loop)
+    assert b.n_states <= a.n_states
+
+
+def _simple_cycles(succ: list[list[int]]) -> list[list[int]]:
+    """Every simple cycle once, starting from its smallest state (brute force)."""
+    out: list[list[int]] = []
+
+    def walk(path: list[int]) -> None:
+        for t in succ[path[-1]]:
+            if t == path[0]:
+                out.append(list(path))
+            elif t > path[0] and t not in path:
+                walk([*path, t])
+
+    for q in range(len(succ)):
+        walk([q])
+    return out
+
+
+def test_thinned_acceptance_keeps_every_accepting_cycle():
+    # Brute force over small random graphs: a cycle (simple or not) visits an accepting state
+    # before thinning iff it does after, so exactly the same runs are accepting.
+    from automata.ldba import new_manager
+    from automata.translator import _Graph, _thin_acceptance
+
+    bdd = new_manager(1)
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        n = int(rng.integers(1, 7))
+        succ = [sorted(set(rng.integers(0, n, size=int(rng.integers(0, 3))).tolist()))
+                for _ in range(n)]
+        acc = {q for q in range(n) if rng.random() < 0.5}
+        g = _Graph([[(bdd.true, t) for t in ts] for ts in succ], [[] for _ in range(n)],
+                   set(acc), set(), 0, [str(q) for q in range(n)], set())
+        thin = _thin_acceptance(g).accepting
+        assert thin <= acc
+
+        # Every cycle is a union of simple cycles sharing states; a set of states meets the
+        # cycles of a run iff it meets one of its simple cycles, so simple cycles suffice.
+        for cyc in _simple_cycles(succ):
+            assert bool(acc & set(cyc)) == bool(thin & set(cyc)), (succ, acc, thin, cyc)
+
+
+def test_jump_disjuncts_cover_each_state_exactly():
+    # The jumps are computed per disjunct: the disjuncts of a state must each imply it and
+    # together be it (as BDDs), and the elimination of atoms must keep states monotone.
+    from automata.formula import atoms
+    from automata.transform import unroll
+    from automata.translator import _Builder, _Core, _Symbolic, _to_core
+
+    rng = np.random.default_rng(21)
+    checked = 0
+    for _ in range(40):
+        phi = random_formula(rng, 4)
+        core = _Core()
+        aps = list(atoms(phi))
+        root = _to_core(unroll(phi), core, aps, {a: i for i, a in enumerate(aps)})
+        sym = _Symbolic(core, len(aps))
+        builder = _Builder(sym, 2000, "master")
+        try:
+            builder.build(root)
+        except TranslationLimitError:
+            continue
+        for key in builder.keys:
+            if not (isinstance(key, tuple) and key[0] == "I"):
+                continue
+            u = key[1]
+            for v in sym.temporal_support(u):  # monotone: raising an atom never hurts
+                assert (sym.bdd.let({f"t{v}": False}, u) & ~u) == sym.false
+            cubes = builder._cubes(u)
+            if cubes is None:
+                continue
+            union = sym.false
+            for c in cubes:
+                assert (c & ~u) == sym.false
+                union |= c
+            assert union == u
+            checked += 1
+    assert checked > 20
