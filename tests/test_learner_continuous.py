@@ -1,9 +1,10 @@
-"""The learner on a continuous belief space: the noisy grid world and the paper's formula.
+"""The learner on a continuous belief space: the demo's noisy grid world and the paper's formula.
 
 Its reachable beliefs are not finite (noisy position sensor), so the learner's graph is a coarse
-abstraction and its Q_p an approximation; the judge is Monte Carlo verification of the policy's
-own controller (verification.montecarlo, horizon 200), with a fixed seed and a one-sided 99%
-Clopper-Pearson bound. The heuristic "north, then east, then stay" reaches about 0.96 there.
+abstraction and its Q_p an approximation. The judge is independent of it: Monte Carlo
+verification (horizon 200) with a fixed seed and a one-sided 99% Clopper-Pearson bound. In
+``exits_gridworld`` hazard and goal end the task, so the satisfaction probability is that of
+reaching the goal; the heuristic "north, then east, then stay" reaches about 0.85 there.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import time
 import numpy as np
 
 from automata.translator import translate
-from toolkit.domains import gridworld
+from toolkit.domains import exits_gridworld
 from toolkit.learner import learn
 from toolkit.policy import BeliefPolicy, as_controller
 from toolkit.product import product
@@ -34,7 +35,7 @@ def _heuristic(model) -> BeliefPolicy:  # type: ignore[no-untyped-def]
 
 
 def test_noisy_grid_world_paper_formula() -> None:
-    model = gridworld()
+    model = exits_gridworld()
     P = product(model, translate(PAPER))
     t0 = time.perf_counter()
     res = learn(P, rng=np.random.default_rng(0), max_seconds=10)
@@ -46,7 +47,7 @@ def test_noisy_grid_world_paper_formula() -> None:
     assert v.lower >= 0.9, v
     h = verify_montecarlo(P, _heuristic(model), runs=runs, horizon=200,
                           rng=np.random.default_rng(11), confidence=0.98)
-    assert v.upper >= h.lower  # not significantly worse than the heuristic
+    assert v.lower > h.upper  # significantly better than the heuristic
     # the learner's own estimate is an approximation, but not a vacuous one
     assert abs(res.satisfaction - v.value) <= 0.1, (res.satisfaction, v.value)
     assert res.qp == "two-discount"  # the graph never closes: no exact Q_p
