@@ -32,7 +32,7 @@ from __future__ import annotations
 import itertools
 import sys
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -452,6 +452,8 @@ class _Symbolic:
         self._tvar: dict[int, Any] = {}
         self._succ: dict[Any, list[tuple[Any, Any]]] = {}
         self._norm: dict[Any, Any] = {}
+        self._pairs: dict[tuple[str, str], tuple[Any, Any]] = {}
+        self._implied: dict[tuple[tuple[str, int], ...], list[tuple[str, str]]] = {}
         self._care: dict[tuple[tuple[str, int], ...], tuple[dict[str, Any], dict[str, Any]]] = {}
         self._letter_map = {f"p{i}": self.bdd.var(f"a{i}") for i in range(n_aps)}
 
@@ -531,22 +533,76 @@ class _Symbolic:
         for j in self.temporal_support(u):
             sub[f"t{j}"] = self.af(j)
         f = self.bdd.let(sub, u) if sub else u
-        groups: dict[Any, Any] = {}
-        stack = [(f, self.true)]
+        # The letter variables are on top: the nodes below them are the successors.
+        raw = self.bdd._bdd
+        order: list[int] = []  # distinct successor nodes, in depth-first order (true first)
+        seen: set[int] = set()
+        stack = [f.node]
         while stack:
-            g, guard = stack.pop()
-            var = g.var
-            if var is None or var[0] != "a":
-                g = self.normalize(g)
-                groups[g] = groups.get(g, self.false) | guard
+            x = stack.pop()
+            if x in seen:
                 continue
-            v = self.bdd.var(var)
-            stack.append((self.bdd.let({var: False}, g), guard & ~v))
-            stack.append((self.bdd.let({var: True}, g), guard & v))
-        out = list(groups.items())
-        out = [(guard, s) for s, guard in out]
+            seen.add(x)
+            level, lo, hi = raw._succ[abs(x)]
+            if lo is None or level >= self.n_aps:
+                order.append(x)
+                continue
+            if x < 0:
+                lo, hi = -lo, -hi
+            stack.append(lo)
+            stack.append(hi)
+        groups: dict[Any, int] = {}
+        group_of: dict[int, int] = {}
+        for x in order:
+            group_of[x] = groups.setdefault(self.normalize(self.bdd._wrap(x)), len(groups))
+        guards = self._guards(f.node, group_of)
+        wrap = self.bdd._wrap
+        out = [(wrap(guards[k]), s) for s, k in groups.items()]
         self._succ[u] = out
         return out
+
+    def _guards(self, root: int, group_of: dict[int, int]) -> dict[int, int]:
+        """Per group ``k`` of the nodes below the letter variables of BDD ``root`` (raw node
+        ``x`` in group ``group_of[x]``): the letters whose path from ``root`` ends in group
+        ``k``, as a raw BDD (``root`` with the group's nodes made true and the others false).
+        One pass over the letter nodes, each building only the guards of the groups below it."""
+        raw = self.bdd._bdd
+        succ, pred, find_or_add = raw._succ, raw._pred, raw.find_or_add
+        n_aps = self.n_aps
+        memo: dict[int, dict[int, int]] = {}
+
+        def node(level: int, lo: int, hi: int) -> int:
+            # dd's find_or_add, with its two quick answers first: equal children, and a node
+            # that exists (the high edge is never complemented).
+            if lo == hi:
+                return lo
+            if hi < 0:
+                x = pred.get((level, -lo, -hi))
+                if x is not None:
+                    return -x
+            else:
+                x = pred.get((level, lo, hi))
+                if x is not None:
+                    return x
+            return find_or_add(level, lo, hi)
+
+        def ind(x: int) -> dict[int, int]:
+            r = memo.get(x)
+            if r is not None:
+                return r
+            level, lo, hi = succ[abs(x)]
+            if lo is None or level >= n_aps:
+                r = {group_of[x]: 1}
+            else:
+                if x < 0:
+                    lo, hi = -lo, -hi
+                d_lo, d_hi = ind(lo), ind(hi)
+                r = {k: node(level, d_lo.get(k, -1), d_hi.get(k, -1))
+                     for k in d_lo.keys() | d_hi.keys()}
+            memo[x] = r
+            return r
+
+        return ind(root)
 
     def normalize(self, u: Any) -> Any:
         """A canonical representative of ``u`` modulo known implications between its atoms.
@@ -560,43 +616,86 @@ class _Symbolic:
         if r is not None:
             return r
         core = self.core
-        atoms: list[tuple[str, int]] = [(f"t{j}", j) for j in self.temporal_support(u)]
-        atoms += [(v, core.lit(int(v[1:]), True)) for v in sorted(self.bdd.support(u))
-                  if v[0] == "p"]
+        support, size = self._shape(u)
+        atoms: list[tuple[str, int]] = [
+            (f"t{j}", j) for j in sorted(int(v[1:]) for v in support if v[0] == "t")]
+        atoms += [(v, core.lit(int(v[1:]), True)) for v in sorted(support) if v[0] == "p"]
         f = u
         if len(atoms) > 1:
+            bdd = self.bdd
+            shapes = {u: (support, size)}
+
+            def shape(g: Any) -> tuple[set[str], int]:
+                r = shapes.get(g)
+                if r is None:
+                    r = shapes[g] = self._shape(g)
+                return r
+
             # Only temporal atoms are replaced: they occur positively, literals may not.
-            for vi, i in atoms:
-                if vi[0] != "t":
+            key = tuple(atoms)
+            implied = self._implied.get(key)
+            if implied is None:
+                implied = self._implied[key] = [
+                    (vi, vj) for vi, i in atoms if vi[0] == "t"
+                    for vj, j in atoms if i != j and core.implies(i, j)]
+            for vi, vj in implied:
+                # Only monotone substitutions: the jumps' [X]_nu and [Y]_mu need every
+                # temporal atom to occur positively (negation normal form). Either
+                # i := i & j (simplifies i | j to j) or j := j | i (i & j to i); keep the
+                # one with the smaller support. A substitution for a variable outside the
+                # support of f leaves f as it is.
+                if vi not in support and vj not in support:
                     continue
-                for vj, j in atoms:
-                    if i == j:
-                        continue
-                    # Only monotone substitutions: the jumps' [X]_nu and [Y]_mu need every
-                    # temporal atom to occur positively (negation normal form). Either
-                    # i := i & j (simplifies i | j to j) or j := j | i (i & j to i); keep the
-                    # one with the smaller support.
-                    if core.implies(i, j):
-                        xi, xj = self.bdd.var(vi), self.bdd.var(vj)
-                        fa = self.bdd.let({vi: xi & xj}, f)
-                        if vj[0] == "t":
-                            fb = self.bdd.let({vj: xj | xi}, f)
-                            if (len(self.bdd.support(fb)), fb.dag_size) < (
-                                    len(self.bdd.support(fa)), fa.dag_size):
-                                fa = fb
-                        f = fa
-            f = self._eliminate(f, atoms)
+                both, either = self._pair(vi, vj)
+                fa = bdd.let({vi: both}, f) if vi in support else f
+                if vj[0] == "t":
+                    fb = bdd.let({vj: either}, f) if vj in support else f
+                    if fb != fa:
+                        (sa, na), (sb, nb) = shape(fa), shape(fb)
+                        if (len(sb), nb) < (len(sa), na):
+                            fa = fb
+                if fa != f:
+                    f = fa
+                    support = shape(f)[0]
+            f = self._eliminate(f, atoms, support)
         self._norm[u] = f
         self._norm[f] = f
         return f
 
-    def _eliminate(self, f: Any, atoms: list[tuple[str, int]]) -> Any:
+    def _pair(self, vi: str, vj: str) -> tuple[Any, Any]:
+        """``(vi & vj, vj | vi)`` as BDDs, memoised."""
+        r = self._pairs.get((vi, vj))
+        if r is None:
+            xi, xj = self.bdd.var(vi), self.bdd.var(vj)
+            r = self._pairs[(vi, vj)] = (xi & xj, xj | xi)
+        return r
+
+    def _shape(self, f: Any) -> tuple[set[str], int]:
+        """``(bdd.support(f), f.dag_size)`` in one walk over the raw nodes."""
+        raw = self.bdd._bdd
+        succ = raw._succ
+        seen: set[int] = set()
+        levels: set[int] = set()
+        stack = [abs(f.node)]
+        while stack:
+            x = stack.pop()
+            if x in seen:
+                continue
+            seen.add(x)
+            level, lo, hi = succ[x]
+            if lo is not None:
+                levels.add(level)
+                stack.append(abs(lo))
+                stack.append(abs(hi))
+        return {raw.var_at_level(i) for i in levels}, len(seen)
+
+    def _eliminate(self, f: Any, atoms: list[tuple[str, int]], support: set[str]) -> Any:
         """Drop atoms that ``f`` does not need on the valuations the known implications
         allow: with ``C`` the conjunction of ``i -> j`` over the implied pairs that involve
         atom ``v``, ``v`` goes when ``f[v := b] & C == f & C`` (same language, as ``C`` holds
         on every word; a restriction of a monotone function stays monotone).
         ``(FGa | GFb) & (FGc | GFa) & (GFb | Fa)`` loses ``Fa`` this way (``FGa -> Fa``),
-        and ``a & G a`` the letter ``a``."""
+        and ``a & G a`` the letter ``a``. ``support``: the variables ``f`` depends on."""
         core, bdd = self.core, self.bdd
         key = tuple(atoms)
         cached = self._care.get(key)
@@ -614,17 +713,20 @@ class _Symbolic:
                         values.setdefault(vj, set()).add(True)
             cached = self._care[key] = (care, values)
         care, values = cached
+        # On raw nodes (the same operations without dd's reference-counted wrappers).
+        raw = bdd._bdd
+        x = f.node
         for v, _ in atoms:
             c = care.get(v)
-            if c is None:
+            if c is None or v not in support:  # f[v := b] is f when v is not in the support
                 continue
-            base = f & c
+            base = raw.apply("and", x, c.node)
             for value in sorted(values[v]):
-                g = bdd.let({v: value}, f)
-                if g != f and g & c == base:
-                    f = g
+                y = raw.cofactor(x, {v: value})
+                if y != x and raw.apply("and", y, c.node) == base:
+                    x = y
                     break
-        return f
+        return f if x == f.node else bdd._wrap(x)
 
     def compose_atoms(self, u: Any, fn: Any) -> Any:
         """Replace each temporal atom ``t{j}`` of ``u`` by ``enc(fn(j))``."""
@@ -662,6 +764,16 @@ class _BP:
     cur: Any
     nxt: Any
     done: bool
+
+
+def _conj(sym: _Symbolic, a: Any, b: Any) -> Any:
+    """``a & b``, without the BDD call when one side is true (as for a co-safety state's
+    safety part)."""
+    if a == sym.true:
+        return b
+    if b == sym.true:
+        return a
+    return a & b
 
 
 def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
@@ -710,6 +822,8 @@ class _Builder:
         self._jump_cache: dict[Any, list[Any]] = {}
         self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
+        #: whether any jump was computed (only jumps differ between the constructions)
+        self.jumped = False
 
     def _inside_of(self, x: int) -> frozenset[int]:
         r = self._inside.get(x)
@@ -757,6 +871,7 @@ class _Builder:
         return ("I", u)
 
     def _jumps_of(self, u: Any) -> list[Any]:
+        self.jumped = True
         r = self._jump_cache.get(u)
         if r is None:
             r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
@@ -821,7 +936,7 @@ class _Builder:
             if c1 == sym.false:
                 continue
             for g2, n1 in nxt_succ:
-                g = g1 & g2
+                g = _conj(sym, g1, g2)
                 if g == sym.false or n1 == sym.false:
                     continue
                 if c1 == sym.true:  # the round is over: the collected obligations are next
@@ -880,7 +995,7 @@ class _Builder:
             if s1 == sym.false:
                 continue
             for g2, index, tracker, done in trackers:
-                g = g1 & g2
+                g = _conj(sym, g1, g2)
                 if g != sym.false:
                     out.append((g, _Acc(s1, key.obligations, index, tracker, done)))
         return out
@@ -901,7 +1016,7 @@ class _Builder:
         k = len(obligations)
         out: list[tuple[Any, int, Any, bool]] = []
         for g, t in sym.successors(tracker):
-            g &= guard
+            g = _conj(sym, g, guard)
             if g == sym.false or t == sym.false:
                 continue
             if t != sym.true:
@@ -1200,11 +1315,11 @@ def _renumber(g: _Graph, order: list[int], bdd: Any) -> _Graph:
     new = {q: i for i, q in enumerate(order)}
     edges = []
     for q in order:
-        merged: dict[int, Any] = {}
+        merged: dict[int, list[Any]] = {}
         for guard, t in g.edges[q]:
             if t in new:
-                merged[new[t]] = merged.get(new[t], bdd.false) | guard
-        edges.append([(guard, t) for t, guard in sorted(merged.items())])
+                merged.setdefault(new[t], []).append(guard)
+        edges.append([(_disjunction(gs), t) for t, gs in sorted(merged.items())])
     eps = [sorted({new[t] for t in g.eps[q] if t in new}) for q in order]
     return _Graph(
         edges, eps,
@@ -1216,20 +1331,42 @@ def _renumber(g: _Graph, order: list[int], bdd: Any) -> _Graph:
     )
 
 
+def _disjunction(guards: list[Any]) -> Any:
+    r = guards[0]
+    for guard in guards[1:]:
+        r = r | guard
+    return r
+
+
 def _bisimulation(g: _Graph, bdd: Any) -> _Graph:
     """Merge bisimilar states (same component, acceptance, and successor blocks per letter)."""
     n = len(g.edges)
     block = [(q in g.initial_component, q in g.accepting) for q in range(n)]
     ids: dict[Any, int] = {}
     part = [ids.setdefault(b, len(ids)) for b in block]
+    keep: list[Any] = []  # references to the disjunctions below, so their nodes stay valid
+    # Disjunctions of guards into the same block, by the guards' nodes: the refinement
+    # rounds meet the same groups of edges again and again.
+    unions: dict[frozenset[int], int] = {}
     while True:
         sigs: dict[Any, int] = {}
         new_part = []
         for q in range(n):
-            merged: dict[int, Any] = {}
+            merged: dict[int, list[Any]] = {}
             for guard, t in g.edges[q]:
-                merged[part[t]] = merged.get(part[t], bdd.false) | guard
-            sig = (part[q], frozenset(merged.items()), frozenset(part[t] for t in g.eps[q]))
+                merged.setdefault(part[t], []).append(guard)
+            items = []
+            for b, gs in merged.items():
+                if len(gs) == 1:
+                    items.append((b, gs[0].node))
+                    continue
+                key = frozenset(x.node for x in gs)
+                u = unions.get(key)
+                if u is None:
+                    keep.append(_disjunction(gs))
+                    u = unions[key] = keep[-1].node
+                items.append((b, u))
+            sig = (part[q], frozenset(items), frozenset(part[t] for t in g.eps[q]))
             new_part.append(sigs.setdefault(sig, len(sigs)))
         if len(sigs) == len(set(part)):
             part = new_part
@@ -1318,10 +1455,19 @@ def reduce_graph(g: _Graph, bdd: Any) -> _Graph:
     states, skip waiting states."""
     # Merge first: a state on no cycle can then still join an accepting twin (``a & G a``
     # with ``G a``) before thinning takes its mark and lets it join a non-accepting one.
-    g = _bisimulation(_trim(g, bdd), bdd)
-    g = _bisimulation(_thin_acceptance(g), bdd)
+    minimal: list[_Graph] = []  # a graph the last merge left unchanged: nothing to merge
+
+    def merge(h: _Graph) -> _Graph:
+        if minimal and h is minimal[0]:
+            return h
+        r = _bisimulation(h, bdd)
+        minimal[:] = [r] if r is h else []
+        return r
+
+    g = merge(_trim(g, bdd))
+    g = merge(_thin_acceptance(g))
     g = _skip_prefix_independent(g, bdd)
-    return _bisimulation(_thin_acceptance(g), bdd)
+    return merge(_thin_acceptance(g))
 
 
 def ldba_of(g: _Graph, template: LDBA) -> LDBA:
@@ -1362,10 +1508,10 @@ def translate(
 
     ``construction`` picks the accepting component: ``"master"`` (Master-Theorem jumps with
     GF obligations), ``"breakpoint"`` (SEJK16-style jumps guessing the G-subformulas, with a
-    breakpoint monitor), or ``"auto"`` (both, keep the smaller automaton).
+    breakpoint monitor), or ``"auto"`` (both, keep the smaller automaton; where no state
+    needs a jump the two are the same automaton, and only the first is built).
     """
-    from automata.formula import Formula, atoms
-    from automata.transform import unroll
+    from automata.formula import Formula
 
     if isinstance(phi, str):
         from automata.syntax import parse
@@ -1377,23 +1523,39 @@ def translate(
         raise LDBAError(f"state_limit must be positive, got {state_limit}")
     if construction not in ("auto", "master", "breakpoint"):
         raise LDBAError(f"construction must be auto, master or breakpoint, not {construction!r}")
-    if construction == "auto":
-        best: LDBA | None = None
-        error: TranslationLimitError | None = None
-        for mode in ("master", "breakpoint"):
-            # The second construction only matters if it can win: bound its exploration.
-            limit = state_limit if best is None else min(state_limit, 4 * best.n_states + 64)
-            try:
-                a = translate(phi, state_limit=limit, reduce=reduce, construction=mode)
-            except TranslationLimitError as e:
-                error = error or e
-                continue
-            if best is None or a.n_states < best.n_states:
-                best = a
-        if best is None:
-            assert error is not None
-            raise error
-        return best
+    if construction != "auto":
+        return _translate_one(phi, state_limit, reduce, construction)[1]()
+    best: tuple[int, Callable[[], LDBA]] | None = None
+    error: TranslationLimitError | None = None
+    for mode in ("master", "breakpoint"):
+        # The second construction only matters if it can win: bound its exploration.
+        limit = state_limit if best is None else min(state_limit, 4 * best[0] + 64)
+        try:
+            n, finish, jumped = _translate_one(phi, limit, reduce, mode)
+        except TranslationLimitError as e:
+            error = error or e
+            continue
+        if best is None or n < best[0]:
+            best = (n, finish)
+        if not jumped:
+            # No state needed a jump, and only jumps differ between the constructions: the
+            # other one would build exactly the same automaton.
+            break
+    if best is None:
+        assert error is not None
+        raise error
+    return best[1]()
+
+
+def _translate_one(
+    phi: Any, state_limit: int, reduce: bool, construction: str
+) -> tuple[int, Callable[[], LDBA], bool]:
+    """One construction: the number of states, a function that finishes the automaton
+    (describing its states, which only the automaton kept needs), and whether any jump was
+    computed."""
+    from automata.formula import atoms
+    from automata.transform import unroll
+
     flat = unroll(phi)
     core = _Core()
     aps: list[Any] = list(atoms(phi))
@@ -1409,8 +1571,9 @@ def translate(
         sys.setrecursionlimit(old_limit)
     bdd = sym.bdd
     if start < 0:  # the formula is unsatisfiable: no state at all is the smallest automaton
-        return LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                    str(phi))
+        empty = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
+                     str(phi))
+        return empty.n_states, lambda: empty, builder.jumped
     from automata.syntax import to_text
 
     builder.aps_text = [_ap_text(to_text(a)) for a in aps]
@@ -1422,10 +1585,14 @@ def translate(
                [str(q) for q in range(len(builder.keys))], free)
     if reduce:
         g = reduce_graph(g, bdd)
-    g.names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
-    template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                    str(phi))
-    return ldba_of(g, template)
+
+    def finish() -> LDBA:
+        g.names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
+        template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
+                        str(phi))
+        return ldba_of(g, template)
+
+    return max(len(g.edges), 1), finish, builder.jumped  # ldba_of's empty automaton: 1
 
 
 def _ap_text(text: str) -> str:
@@ -1461,19 +1628,27 @@ def _state_text(builder: _Builder, u: Any) -> str:
     support = sorted(bdd.support(u))
     if len(support) > 12:
         return f"<{len(support)} subformulas>"
+    # The paths to true, on raw nodes (cofactors by the top variable are the children; a
+    # negative node is the complement of its children).
+    raw = bdd._bdd
+    texts: dict[int, str] = {}
     terms = []
-    stack: list[tuple[Any, list[str]]] = [(u, [])]
+    stack: list[tuple[int, list[str]]] = [(u.node, [])]
     while stack:
         f, lits = stack.pop()
-        if f == sym.false:
+        if f == -1:
             continue
-        if f == sym.true:
+        if f == 1:
             terms.append(" & ".join(lits) if lits else "tt")
             continue
-        var = f.var
-        text = _var_text(builder, var)
-        stack.append((bdd.let({var: False}, f), [*lits, f"!{text}"]))
-        stack.append((bdd.let({var: True}, f), [*lits, text]))
+        level, lo, hi = raw._succ[abs(f)]
+        if f < 0:
+            lo, hi = -lo, -hi
+        text = texts.get(level)
+        if text is None:
+            text = texts[level] = _var_text(builder, raw.var_at_level(level))
+        stack.append((lo, [*lits, f"!{text}"]))
+        stack.append((hi, [*lits, text]))
     if len(terms) == 1:
         return terms[0]
     return " | ".join(f"({t})" if "&" in t else t for t in terms)

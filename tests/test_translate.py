@@ -307,3 +307,143 @@ def test_jump_disjuncts_cover_each_state_exactly():
             assert union == u
             checked += 1
     assert checked > 20
+
+
+def _built_states(rng: np.random.Generator, n_formulas: int, mode: str = "master"):
+    """(formula, sym, builder) of a construction on random formulas (those reaching the
+    state limit are skipped)."""
+    from automata.formula import atoms
+    from automata.transform import unroll
+    from automata.translator import _Builder, _Core, _Symbolic, _to_core
+
+    out = []
+    for _ in range(n_formulas):
+        phi = random_formula(rng, 4)
+        core = _Core()
+        aps = list(atoms(phi))
+        root = _to_core(unroll(phi), core, aps, {a: i for i, a in enumerate(aps)})
+        sym = _Symbolic(core, len(aps))
+        builder = _Builder(sym, 2000, mode)
+        try:
+            builder.build(root)
+        except TranslationLimitError:
+            continue
+        out.append((phi, sym, builder))
+    return out
+
+
+def _reference_successors(sym, u):
+    """The successors of a state by enumerating the paths through the letter variables one by
+    one (cofactors through ``let``), grouping equal normalised successors in the order first
+    met: what ``_Symbolic.successors`` computes on raw nodes, order included."""
+    bdd = sym.bdd
+    sub = {f"p{i}": bdd.var(f"a{i}") for i in range(sym.n_aps)}
+    for j in sym.temporal_support(u):
+        sub[f"t{j}"] = sym.af(j)
+    f = bdd.let(sub, u)
+    groups: dict = {}
+    stack = [(f, bdd.true)]
+    while stack:
+        g, guard = stack.pop()
+        var = g.var
+        if var is None or var[0] != "a":
+            g = sym.normalize(g)
+            groups[g] = groups.get(g, bdd.false) | guard
+            continue
+        v = bdd.var(var)
+        stack.append((bdd.let({var: False}, g), guard & ~v))
+        stack.append((bdd.let({var: True}, g), guard & v))
+    return [(guard, s) for s, guard in groups.items()]
+
+
+def test_successors_match_path_enumeration():
+    # Guards and successors, in the same order (the order numbers the states), against the
+    # letter-by-letter enumeration; and each letter has exactly one successor, af's cofactor.
+    rng = np.random.default_rng(31)
+    checked = 0
+    for _, sym, builder in _built_states(rng, 40):
+        bdd = sym.bdd
+        states = [k[1] for k in builder.keys if isinstance(k, tuple)]
+        states += [k.safety for k in builder.keys if hasattr(k, "safety")]
+        for u in dict.fromkeys(states):
+            got = sym.successors(u)
+            assert got == _reference_successors(sym, u)
+            for x in range(1 << sym.n_aps):
+                letter = {f"a{i}": bool(x >> i & 1) for i in range(sym.n_aps)}
+                hits = [s for guard, s in got if bdd.let(letter, guard) == bdd.true]
+                assert len(hits) == 1
+            checked += 1
+    assert checked > 100
+
+
+def _reference_normalize(sym, u):
+    """``_Symbolic.normalize`` as first written: every implied pair substituted through
+    ``let`` (choosing by support size and node count), then the atom elimination."""
+    core, bdd = sym.core, sym.bdd
+    atoms = [(f"t{j}", j) for j in sym.temporal_support(u)]
+    atoms += [(v, core.lit(int(v[1:]), True)) for v in sorted(bdd.support(u)) if v[0] == "p"]
+    f = u
+    if len(atoms) <= 1:
+        return f
+    for vi, i in atoms:
+        if vi[0] != "t":
+            continue
+        for vj, j in atoms:
+            if i != j and core.implies(i, j):
+                xi, xj = bdd.var(vi), bdd.var(vj)
+                fa = bdd.let({vi: xi & xj}, f)
+                if vj[0] == "t":
+                    fb = bdd.let({vj: xj | xi}, f)
+                    if (len(bdd.support(fb)), fb.dag_size) < (len(bdd.support(fa)), fa.dag_size):
+                        fa = fb
+                f = fa
+    for v, _ in atoms:
+        pairs = [(vi, vj) for vi, i in atoms for vj, j in atoms
+                 if i != j and core.implies(i, j) and v in (vi, vj)]
+        if not pairs:
+            continue
+        c = bdd.true
+        for vi, vj in pairs:
+            c &= ~bdd.var(vi) | bdd.var(vj)
+        values = sorted({False for vi, _ in pairs if vi == v} | {True for _, vj in pairs
+                                                                 if vj == v})
+        base = f & c
+        for value in values:
+            g = bdd.let({v: value}, f)
+            if g != f and g & c == base:
+                f = g
+                break
+    return f
+
+
+def test_normalize_matches_reference():
+    rng = np.random.default_rng(32)
+    checked = 0
+    for _, sym, _builder in _built_states(rng, 40):
+        for u in list(sym._norm):
+            sym._norm.clear()  # computed afresh, not read from the cache
+            assert sym.normalize(u) == _reference_normalize(sym, u)
+            checked += 1
+    assert checked > 100
+
+
+def test_constructions_agree_when_no_state_jumps():
+    # translate(construction="auto") keeps the master automaton without building the
+    # breakpoint one when no state needed a jump: the two are then the same automaton.
+    from automata.translator import _translate_one
+
+    rng = np.random.default_rng(33)
+    same = 0
+    for _ in range(60):
+        phi = random_formula(rng, 4)
+        try:
+            _, _, jumped = _translate_one(phi, 2000, True, "master")
+        except TranslationLimitError:
+            continue
+        if jumped:
+            continue
+        master = str(translate(phi, construction="master"))
+        assert str(translate(phi, construction="breakpoint")) == master
+        assert str(translate(phi)) == master
+        same += 1
+    assert same > 10
