@@ -6,6 +6,7 @@ SARSOP's lower bound (../shared/anchors/README.md), or the value it had at the t
 
     .venv/bin/python benchmarks/unconstrained.py              # Tiger, Hallway2, Tag, RS(7,8)
     .venv/bin/python benchmarks/unconstrained.py --models tag --factor 2
+    .venv/bin/python benchmarks/unconstrained.py --models tag --seed 1
 
 BLAS is held to one thread (the products are small; with several threads OpenBLAS spends
 more time synchronising than computing, ten times slower on a loaded 2-core machine).
@@ -61,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--factor", type=float, default=2.0, help="time limit / SARSOP time")
     ap.add_argument("--min-seconds", type=float, default=10.0)
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the deep trials' generator")
     args = ap.parse_args(argv)
     rows = []
     for name in args.models:
@@ -71,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         sarsop_s, sarsop_lb = SARSOP[name]
         limit = max(args.min_seconds, args.factor * sarsop_s)
         r = solve_unconstrained(
-            model, max_seconds=limit, rng=np.random.default_rng(0), progress=args.progress
+            model, max_seconds=limit, rng=np.random.default_rng(args.seed), progress=args.progress
         )
         t = r.time_to(sarsop_lb)
         ours = (f"{t:.1f} s" if np.isfinite(t)

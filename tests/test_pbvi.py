@@ -219,3 +219,39 @@ def test_reproducible_with_the_same_generator(lower_trials):
     ]
     np.testing.assert_array_equal(runs[0].policy.alphas, runs[1].policy.alphas)
     assert runs[0].lower == runs[1].lower and runs[0].iterations == runs[1].iterations <= 12
+
+
+@pytest.mark.parametrize("storage", ["dense", "sparse"])
+def test_cached_expansions_match_fresh_ones(storage):
+    """The cache of expanded beliefs (refreshed with the new vectors and points only, and
+    recomputed after pruning) gives the bounds a fresh expansion computes."""
+    import time
+
+    from toolkit.pbvi import _Search
+
+    rng = np.random.default_rng(11)
+    m = random_model(rng, 9, 3, 3, zeros=0.5).with_storage(storage)
+    s = _Search(m)
+    s.rng = np.random.default_rng(2)
+    for i in range(12):
+        s.trial(m.p0, 0.0, time.perf_counter() + 1.0, 15, by_lower=i % 2 == 0)
+    assert len(s._nodes) > 3
+
+    def check():
+        for key in list(s._nodes):
+            n = len(key) // 16
+            sup = np.frombuffer(key[: 8 * n], dtype=np.int64)
+            b = np.zeros(m.n_states)
+            b[sup] = np.frombuffer(key[8 * n :], dtype=np.float64)
+            cached, fresh = s.node(b), s.expand(b)
+            for f in ("lbv", "ubv", "qlb", "qub"):
+                np.testing.assert_allclose(getattr(cached, f), getattr(fresh, f), atol=1e-12)
+            # the cached lower bound's vectors are the ones that give its values
+            for a in range(m.n_actions):
+                for o in np.flatnonzero(cached.po[a] > 0):
+                    v = cached.tz[a, o] @ s.AT[cached.supp, cached.kbest[a, o]]
+                    np.testing.assert_allclose(v, cached.lbv[a, o], atol=1e-12)
+
+    check()
+    s.keep_alphas(np.arange(0, s.K, 2))  # pruning renumbers the vectors
+    check()

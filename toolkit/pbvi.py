@@ -28,7 +28,13 @@ trials get deeper as the bounds close. The ``rng`` draws the observations of the
 
 Beliefs are handled through their support: the successors of a belief are computed only on the
 states reachable from it, which is what makes RockSample(7,8) (12,545 states, 256 reachable
-rock configurations per cell) and Tag tractable with dense alpha vectors.
+rock configurations per cell) and Tag tractable with dense alpha vectors. Expanded beliefs are
+cached (least recently used first out, within a memory budget): a belief met again (the root
+every trial, its neighbours often, each belief of a trial on the way back up) is only brought
+up to date with the vectors and sawtooth points added since (both bounds are a max / a min
+over them), which on Tag is most of the work saved; pruning renumbers the vectors, so it
+resets the cached lower bounds. A sawtooth point whose value drops is re-added at the end
+(the old entry retired) so the cached expansions see the change.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ import ctypes
 import dataclasses
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
@@ -282,6 +289,16 @@ class _Node:
     ubv: np.ndarray  # (A, O) P(o) * upper bound at the successor
     qlb: np.ndarray  # (A,)
     qub: np.ndarray  # (A,)
+    rb: np.ndarray  # (A,) R_a . b
+    live: np.ndarray  # flat (a, o) indices of the successors that can happen
+    # (rows, states, unnormalised successors on states) per group of equal supports
+    groups: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    k_seen: int = 0  # vectors [0, k_seen) are in lbv / kbest
+    m_seen: int = -1  # sawtooth points [0, m_seen) are in ubv (-1: ubv not evaluated)
+
+    @property
+    def nbytes(self) -> int:
+        return 2 * self.tz.nbytes + 4 * self.po.nbytes + self.supp.nbytes
 
 
 class _Search:
@@ -313,10 +330,15 @@ class _Search:
         # beliefs met again (the root, every trial) update their entry instead of adding one
         self._point_ids: dict[bytes, int] = {}
         self._witness_ids: set[bytes] = set()
-        self.pos = np.full(self.S, -1, dtype=np.int64)
+        self.pos = np.full(self.S + 1, -1, dtype=np.int64)  # pos[S]: retired points' pivot
         self._weights = np.random.default_rng(12345).random(self.S)  # support fingerprints
         self.backups = 0
         self.rng: np.random.Generator | None = None
+        # expanded beliefs met again (the root every trial, the beliefs near it often) are
+        # refreshed with the new vectors and points only; least recently used ones go first
+        self._nodes: OrderedDict[bytes, _Node] = OrderedDict()
+        self._node_bytes = 0
+        self.node_budget = 256 << 20
 
     # lower bound
 
@@ -344,6 +366,9 @@ class _Search:
         acts = np.empty(AT.shape[1], dtype=np.int64)
         acts[: keep.size] = self.acts[keep]
         self.AT, self.acts, self.K = AT, acts, keep.size
+        for node in self._nodes.values():  # indices changed: the lower bound is recomputed
+            node.k_seen = 0
+            node.lbv.ravel()[node.live] = -np.inf
 
     def prune(self, p0: np.ndarray) -> None:
         W = sp.vstack([self.witnesses.csr(self.S), sp.csr_array(p0[None])], format="csr")
@@ -355,8 +380,13 @@ class _Search:
         key = s.tobytes() + vals.tobytes()
         old = self._point_ids.get(key)
         if old is not None:
-            self.p_delta[old] = min(self.p_delta[old], delta)
-            return
+            if not delta < self.p_delta[old]:
+                return
+            # a lower value replaces the point by a new one at the end, which the cached
+            # expansions see as new (refresh); the old one is retired (delta 0, pivot S never
+            # in a support)
+            self.p_delta[old] = 0.0
+            self.p_lo[old] = self.p_hi[old] = self.S
         M = len(self.points)
         self._point_ids[key] = M
         if M == self.p_delta.size:
@@ -369,7 +399,7 @@ class _Search:
         self.p_lo[M] = s[0]
         self.p_hi[M] = s[-1]
 
-    def upper_values(self, Q: np.ndarray, supp: np.ndarray) -> np.ndarray:
+    def upper_values(self, Q: np.ndarray, supp: np.ndarray, m0: int = 0) -> np.ndarray:
         """Sawtooth upper bound at the rows of ``Q`` (beliefs on the states ``supp``; rows
         need not be normalised: the bound is positively homogeneous)::
 
@@ -377,7 +407,8 @@ class _Search:
 
         Only points whose two pivot states lie in a row's support can matter. The ratio at the
         pivots bounds the full ratio from above, so after the exact value of each row's most
-        promising point only the points that could still beat it are evaluated.
+        promising point only the points that could still beat it are evaluated. With ``m0``,
+        only the points from index ``m0`` on are used (an update of a known bound).
         """
         cq = Q @ self.corner[supp]
         M = len(self.points)
@@ -386,7 +417,7 @@ class _Search:
         pos = self.pos
         pos[supp] = np.arange(supp.size)
         try:
-            lo, hi = pos[self.p_lo[:M]], pos[self.p_hi[:M]]
+            lo, hi = pos[self.p_lo[m0:M]], pos[self.p_hi[m0:M]]
             cand = np.flatnonzero((lo >= 0) & (hi >= 0))
             if cand.size == 0:
                 return cq
@@ -394,7 +425,7 @@ class _Search:
             qj, ci = np.nonzero((qlo > 0) & (qhi > 0))
             if qj.size == 0:
                 return cq
-            pi = cand[ci]
+            pi = m0 + cand[ci]
             ptr, data = self.points.ptr, self.points.data
             # the pivots are the first and last entries of each point's support
             rpiv = np.minimum(qlo[qj, ci] / data[ptr[pi]], qhi[qj, ci] / data[ptr[pi + 1] - 1])
@@ -449,10 +480,7 @@ class _Search:
         tz = taus[:, supp][:, None, :] * self.Zt[:, :, supp]  # (A, O, U)
         po = tz.sum(axis=2)
         flat = tz.reshape(A * n_o, supp.size)
-        live = po.ravel() > 0  # successors that can happen
-        kb = np.zeros(A * n_o, dtype=np.int64)
-        lbv = np.zeros(A * n_o)
-        ubv = np.zeros(A * n_o)
+        live = np.flatnonzero(po.ravel() > 0)  # successors that can happen
         # the lower bound per group of actions with the same successor support: the vector
         # matrix is gathered on that support only (RockSample: the check and sample actions
         # share the robot's cell)
@@ -460,23 +488,63 @@ class _Search:
         # equal supports have equal fingerprints (a fixed random weight per state)
         _, first, group = np.unique(sub @ self._weights[supp], return_index=True,
                                     return_inverse=True)
+        is_live = po.ravel() > 0
+        groups = []
         for g in range(first.size):
             cols = np.flatnonzero(sub[first[g]])
             rows = (np.flatnonzero(group.ravel() == g)[:, None] * n_o + np.arange(n_o)).ravel()
-            rows = rows[live[rows]]
-            if rows.size == 0:
-                continue
-            vals = flat[np.ix_(rows, cols)] @ self.AT[supp[cols], : self.K]
-            k = np.argmax(vals, axis=1)
-            kb[rows] = k
-            lbv[rows] = vals[np.arange(k.size), k]
-        ubv[live] = self.upper_values(flat[live], supp)
-        rb = self.R @ b
-        lbv2, ubv2 = lbv.reshape(A, n_o), ubv.reshape(A, n_o)
-        return _Node(
-            supp, tz, po, kb.reshape(A, n_o), lbv2, ubv2,
-            rb + self.gamma * lbv2.sum(axis=1), rb + self.gamma * ubv2.sum(axis=1),
+            rows = rows[is_live[rows]]
+            if rows.size:
+                groups.append((rows, supp[cols], np.ascontiguousarray(flat[np.ix_(rows, cols)])))
+        node = _Node(
+            supp, tz, po, np.zeros((A, n_o), dtype=np.int64), np.full((A, n_o), -np.inf),
+            np.zeros((A, n_o)), np.empty(A), np.empty(A), self.R @ b, live, groups,
         )
+        node.lbv.ravel()[np.setdiff1d(np.arange(A * n_o), live)] = 0.0
+        self.refresh(node)
+        return node
+
+    def node(self, b: np.ndarray) -> _Node:
+        """``expand(b)``, from the cache of expanded beliefs where ``b`` is in it."""
+        s = np.flatnonzero(b)
+        key = s.tobytes() + b[s].tobytes()
+        node = self._nodes.get(key)
+        if node is not None:
+            self._nodes.move_to_end(key)
+            self.refresh(node)
+            return node
+        node = self.expand(b)
+        self._nodes[key] = node
+        self._node_bytes += node.nbytes
+        while self._node_bytes > self.node_budget and len(self._nodes) > 1:
+            self._node_bytes -= self._nodes.popitem(last=False)[1].nbytes
+        return node
+
+    def refresh(self, node: _Node) -> None:
+        """Bring ``node``'s successor bounds up to date with the vectors and points added since
+        it was last evaluated (exact: both bounds are a max / min over their elements, and
+        within a trial vector and point indices do not change)."""
+        A, n_o = self.A, self.O
+        kb, lbv, ubv = node.kbest.ravel(), node.lbv.ravel(), node.ubv.ravel()
+        k0 = node.k_seen
+        if k0 < self.K:
+            for rows, cols, mat in node.groups:
+                vals = mat @ self.AT[cols, k0 : self.K]
+                k = np.argmax(vals, axis=1)
+                v = vals[np.arange(k.size), k]
+                better = v > lbv[rows]  # ties keep the lower index, as one argmax would
+                kb[rows[better]] = k[better] + k0
+                lbv[rows[better]] = v[better]
+            node.k_seen = self.K
+        M = len(self.points)
+        if node.m_seen < 0 or node.m_seen < M:
+            live = node.live
+            flat = node.tz.reshape(A * n_o, node.supp.size)
+            vals = self.upper_values(flat[live], node.supp, max(node.m_seen, 0))
+            ubv[live] = vals if node.m_seen < 0 else np.minimum(ubv[live], vals)
+            node.m_seen = M
+        node.qlb = node.rb + self.gamma * node.lbv.sum(axis=1)
+        node.qub = node.rb + self.gamma * node.ubv.sum(axis=1)
 
     def update(self, b: np.ndarray, node: _Node, ub_hint: float | None = None
                ) -> tuple[float, float]:
@@ -516,7 +584,7 @@ class _Search:
         path: list[tuple[np.ndarray, _Node, float | None]] = []
         b, t, hint = b0, 0, None
         while True:
-            node = self.expand(b)
+            node = self.node(b)
             path.append((b, node, hint))
             # the backed-up values are valid bounds at b
             thresh = eps * self.gamma ** (-t)
@@ -540,8 +608,10 @@ class _Search:
             nb[node.supp] = node.tz[a, o] / node.po[a, o]
             b, t, hint = nb, t + 1, float(node.ubv[a, o] / node.po[a, o])
         self.update(*path[-1])
-        for b, _, hint in reversed(path[:-1]):
-            self.update(b, self.expand(b), hint)
+        for b, node, hint in reversed(path[:-1]):
+            # b's successors are fixed: only the vectors and points added deeper are new
+            self.refresh(node)
+            self.update(b, node, hint)
 
 
 # -- the solver --------------------------------------------------------------------------------
