@@ -99,3 +99,19 @@ def test_policy_for_another_model(tmp_path, capsys):
     bad.write_text("{not json")
     assert main(["verify", "tiger", "--policy", str(bad), "--formula", "true"]) == 2
     assert f"{bad}:1:2: not JSON" in capsys.readouterr().err
+
+
+def test_verify_exports_the_explored_graph_once(tmp_path, capsys, monkeypatch):
+    import verification.exact as vexact
+
+    calls = []
+    real = vexact.explore
+    monkeypatch.setattr(vexact, "explore", lambda *a, **k: calls.append(1) or real(*a, **k))
+    dot = tmp_path / "g.dot"
+    assert main(["verify", "tiger", "--policy", "action:listen", "--formula", LISTEN_F,
+                 "--method", "exact", "--no-max", "--graph", str(dot)]) == 0
+    assert dot.read_text().startswith("digraph") and len(calls) == 1
+    bad = tmp_path / "g.txt"
+    assert main(["verify", "tiger", "--policy", "action:listen", "--formula", "true",
+                 "--graph", str(bad)]) == 2
+    assert "--graph" in capsys.readouterr().err and not bad.exists()

@@ -554,13 +554,15 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.method in ("exact", "both"):
         from verification.exact import verify_exact
 
+        if args.graph is not None:
+            _check_graph_suffix(args.graph)
         res = verify_exact(prod, policy, epsilon=args.epsilon, tolerance=args.tolerance,
                            max_nodes=args.max_nodes, max_depth=args.max_depth,
                            max_seconds=args.max_seconds, compare_max=not args.no_max,
-                           progress=progress)
+                           progress=progress,
+                           on_graph=None if args.graph is None
+                           else lambda g: _export_graph(g, args.graph))
         results.append(res)
-        if args.graph is not None:
-            _export_graph(prod, policy, args)
     if args.method in ("montecarlo", "both"):
         from verification.montecarlo import verify_montecarlo
 
@@ -579,27 +581,30 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _export_graph(prod: Any, policy: Any, args: argparse.Namespace) -> None:
-    from toolkit.errors import IltlError
-    from toolkit.policy import as_controller
-    from verification import graph as vgraph
-    from verification.exact import explore
+_GRAPH_SUFFIXES = (".dot", ".gv", ".graphml", ".svg", ".png", ".pdf")
 
-    g = explore(prod, as_controller(policy, prod, epsilon=args.epsilon),
-                tolerance=args.tolerance, max_nodes=args.max_nodes, max_depth=args.max_depth,
-                max_seconds=args.max_seconds)
-    suffix = args.graph.suffix.lower()
+
+def _check_graph_suffix(path: Path) -> None:
+    from toolkit.errors import IltlError
+
+    if path.suffix.lower() not in _GRAPH_SUFFIXES:
+        raise IltlError(f"--graph {path}: use .dot, .graphml, .svg, .png or .pdf")
+
+
+def _export_graph(g: Any, path: Path) -> None:
+    """Write the explored belief graph ``g`` as DOT, GraphML or a picture, by suffix."""
+    from verification import graph as vgraph
+
+    suffix = path.suffix.lower()
     if suffix in (".dot", ".gv"):
         from toolkit.fileio import atomic_write_text
 
-        atomic_write_text(args.graph, vgraph.to_dot(g))
+        atomic_write_text(path, vgraph.to_dot(g))
     elif suffix == ".graphml":
-        vgraph.to_graphml(g, args.graph)
-    elif suffix in (".svg", ".png", ".pdf"):
-        vgraph.render(g, args.graph)
+        vgraph.to_graphml(g, path)
     else:
-        raise IltlError(f"--graph {args.graph}: use .dot, .graphml, .svg, .png or .pdf")
-    print(f"wrote {args.graph} ({g.n_nodes} nodes)", file=sys.stderr)
+        vgraph.render(g, path)
+    print(f"wrote {path} ({g.n_nodes} nodes)", file=sys.stderr)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:

@@ -874,6 +874,7 @@ def verify_exact(
     max_seconds: float | None = None,
     compare_max: bool = True,
     progress: ProgressArg = None,
+    on_graph: Callable[[BeliefGraph], None] | None = None,
 ) -> VerificationResult:
     """Exact satisfaction probability of ``policy`` on ``product``, with sound bounds.
 
@@ -883,7 +884,9 @@ def verify_exact(
     of the explored graph when the frontier is empty (a note says when it is not). With
     ``compare_max``, the product belief MDP is explored with every action under the same
     budgets (:func:`explore_all_actions`) and the bounds on the best satisfaction
-    probability of any policy on it go into ``details["max_over_policies"]``.
+    probability of any policy on it go into ``details["max_over_policies"]``. ``on_graph``,
+    if given, is called with the policy's explored graph (to export it without exploring
+    twice).
     """
     t0 = time.perf_counter()
     _check_budgets(tolerance, max_nodes, max_depth, max_seconds)
@@ -894,6 +897,8 @@ def verify_exact(
     budgets = dict(tolerance=tolerance, max_nodes=max_nodes, max_depth=max_depth,
                    max_seconds=max_seconds)
     graph = explore(product, controller, progress=progress, **budgets)  # type: ignore[arg-type]
+    if on_graph is not None:
+        on_graph(graph)
     bounds = graph_bounds(graph)
     kind = "MECs" if graph.nondeterministic else "BSCCs"
     details: dict[str, Any] = {
