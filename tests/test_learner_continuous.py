@@ -14,24 +14,14 @@ import time
 import numpy as np
 
 from automata.translator import translate
+from toolkit.demo import go_to_goal
 from toolkit.domains import exits_gridworld
 from toolkit.learner import learn
-from toolkit.policy import BeliefPolicy, as_controller
+from toolkit.policy import as_controller
 from toolkit.product import product
 from verification.montecarlo import verify_montecarlo
 
 PAPER = "F G (P(hazard) < 0.1) | F G (P(goal) > 0.8)"
-
-
-def _heuristic(model) -> BeliefPolicy:  # type: ignore[no-untyped-def]
-    north, east, stay = (model.action_index(a) for a in ("north", "east", "stay"))
-
-    def batch(B: np.ndarray) -> np.ndarray:
-        cell = np.argmax(np.atleast_2d(B), axis=1)
-        x, y = cell % 4, cell // 4
-        return np.where(y < 3, north, np.where(x < 3, east, stay))
-
-    return BeliefPolicy(lambda b: int(batch(b)[0]), batch=batch)
 
 
 def test_noisy_grid_world_paper_formula() -> None:
@@ -45,7 +35,7 @@ def test_noisy_grid_world_paper_formula() -> None:
                           rng=np.random.default_rng(11), confidence=0.98)
     # the two-sided 98% interval's lower end is the one-sided 99% Clopper-Pearson bound
     assert v.lower >= 0.9, v
-    h = verify_montecarlo(P, _heuristic(model), runs=runs, horizon=200,
+    h = verify_montecarlo(P, go_to_goal(model), runs=runs, horizon=200,
                           rng=np.random.default_rng(11), confidence=0.98)
     assert v.lower > h.upper  # significantly better than the heuristic
     # the learner's own estimate is an approximation, but not a vacuous one
