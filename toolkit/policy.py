@@ -213,6 +213,12 @@ def _epsilon_wrap(
     )
 
 
+def _model_actions_only(product: Product, rule: EpsilonRule) -> bool:
+    """Whether under ``rule`` a belief policy's controller only ever plays model actions,
+    so that its batch form can choose for many runs at once."""
+    return rule in ("optimal", "never") or not product.epsilon_actions
+
+
 def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "optimal") -> Controller:
     """Wrap ``policy`` (any kind this module lists) as a :class:`Controller` on ``product``.
 
@@ -230,8 +236,7 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
         policy.check(model)
         pol = policy
         act, by_verifier = _epsilon_wrap(product, epsilon, lambda b, q, m: pol(b))
-        batchable = by_verifier or epsilon == "never" or not product.epsilon_actions
-        batch = (lambda B, Q: pol.act_batch(B)) if batchable else None
+        batch = (lambda B, Q: pol.act_batch(B)) if _model_actions_only(product, epsilon) else None
         return Controller(product, None, act, None, by_verifier, batch,
                           f"alpha vectors ({policy.alphas.shape[0]})")
     if isinstance(policy, FiniteStateController):
@@ -249,8 +254,7 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
         bfn = policy.batch if isinstance(policy, BeliefPolicy) else None
         act, by_verifier = _epsilon_wrap(product, epsilon, lambda b, q, m: fn(b))
         batch = None
-        if bfn is not None and (by_verifier or epsilon == "never"
-                                or not product.epsilon_actions):
+        if bfn is not None and _model_actions_only(product, epsilon):
             bf = bfn
             batch = lambda B, Q: bf(B)  # noqa: E731
         return Controller(product, None, act, None, by_verifier, batch, "belief policy")
