@@ -74,6 +74,8 @@ def test_verify_finite_state_controller_file(tmp_path, capsys):
         (["verify", "tiger", "--policy", "missing.json", "--formula", "true"],
          "no such file"),
         (["solve", "tiger", "--budget", "-1", "-o", "x.json"], "--budget must be positive"),
+        (["solve", "tiger", "--formula", 'G F (P("tiger-left") > 0.9)', "-o", "x.json",
+          "--sarsop", "x.policy"], "--sarsop needs the formula true"),
         (["run", "tiger", "--policy", "action:listen", "--steps", "-2"], "--steps must be"),
     ],
 )

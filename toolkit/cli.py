@@ -619,6 +619,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         raise IltlError(f"--max-iterations must be positive, got {args.max_iterations}")
     model = load_model(args.model, args.renormalize)
     prod = _product(args, model)
+    if args.sarsop is not None:
+        from toolkit.learned import is_trivial
+
+        if not is_trivial(prod):
+            # refused before learning, so that no policy file is left behind by a failed run
+            raise IltlError("--sarsop needs the formula true: a constrained policy's choice "
+                            "depends on the LDBA state, which alpha-vector files cannot hold")
     quiet = args.quiet or args.json
     kw: dict[str, Any] = {}
     if args.max_iterations is not None:
@@ -627,7 +634,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 filter_model="estimated" if args.estimate_model else "given",
                 max_seconds=args.budget, rng=np.random.default_rng(args.seed),
                 progress=not quiet, **kw)
-    res.policy.save(args.output)
+    saved, _ = res.policy.save(args.output)  # adds .json when the name lacks it
     if args.sarsop is not None:
         from toolkit.policy import write_sarsop_policy
 
@@ -639,14 +646,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             "satisfaction": res.satisfaction, "iterations": res.iterations,
             "alpha_vectors": res.alpha_vectors, "records": res.records, "beliefs": res.nodes,
             "residual": res.residual, "converged": res.converged,
-            "seconds": round(res.seconds, 4), "seed": args.seed, "policy": str(args.output),
+            "seconds": round(res.seconds, 4), "seed": args.seed, "policy": str(saved),
             "notes": list(res.notes),
         }))
     else:
         print(res.summary())
         for note in res.notes:
             print(f"  note: {note}")
-        print(f"wrote {args.output}")
+        print(f"wrote {saved} and {saved.with_suffix('.npz').name}")
     return 0
 
 
