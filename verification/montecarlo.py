@@ -19,7 +19,12 @@ Deciding a run. A run is decided *exactly* as soon as
 * some tracked automaton state is an *accepting sink* -- every state reachable from it is
   accepting and has guards covering all letters, so every continuation is accepted; or
 * every tracked state is *rejecting* -- the sink ``-1`` or a state from which no accepting
-  cycle of the automaton graph is reachable.
+  cycle of the automaton graph is reachable; or
+* the belief is *absorbing*: the hidden state is one that every action keeps with probability
+  1 and the belief is exactly the point mass on it (:func:`absorbing_states`). The belief word
+  is then constant, ``x x x ...``, and the automaton decides it on its graph restricted to the
+  letter ``x`` (:meth:`AutomatonTables.constant_word`). With one tracked automaton state and
+  the policy's own jumps, a run is decided there once no jump is left open.
 
 Runs still undecided after ``horizon`` steps are judged by the *horizon rule*: accepted when
 an automaton run that was already alive ``window`` steps before the end visited an accepting
@@ -27,9 +32,15 @@ state in those last ``window`` steps and is still alive at the end (jumps made i
 window do not count: a fresh jump would make ``F G p`` look satisfied after any single step
 with ``p``). The result reports how many runs each way decided them.
 
-Statistics come from :mod:`verification.stats`: a Clopper--Pearson or Wilson interval, the
+What the result calls what. ``lower`` and ``upper`` are a *sound* confidence interval for
+``P(satisfy)``: the undecided runs count as failing for the lower end and as satisfying for
+the upper end (Clopper--Pearson on each side), so no horizon assumption enters. The horizon
+rule's share of accepted runs is ``estimate`` (``value`` too, for compatibility), named by
+``estimate_kind``, with ``estimate_interval`` an interval for that judgement only.
+
+Statistics come from :mod:`verification.stats`: Clopper--Pearson and Wilson intervals, the
 Okamoto (Chernoff--Hoeffding) sample size for a requested precision, and Wald's SPRT for
-``P >= p``.
+``P >= p`` (the SPRT tests the horizon rule's judgement of the runs it cannot decide).
 
 Parallelism. Runs are split into chunks of ``batch`` runs, each with its own child generator
 spawned from the ``rng`` passed in, so the result depends on the seed, ``runs`` and ``batch``
@@ -84,8 +95,10 @@ __all__ = [
     "verify_montecarlo",
 ]
 
-#: Outcome codes of one run (bit 0: accepted).
+#: Outcome codes of one run (bit 0: accepted). Codes 0, 1, 4 and 5 are exact decisions (4 and
+#: 5: at an absorbing belief), 2 and 3 the horizon rule's judgement.
 REJECTED_EXACTLY, ACCEPTED_EXACTLY, REJECTED_BY_HORIZON, ACCEPTED_BY_HORIZON = 0, 1, 2, 3
+REJECTED_ABSORBED, ACCEPTED_ABSORBED = 4, 5
 
 #: Default cap on batch * n_states (beliefs held per chunk): 2^22 floats = 32 MiB.
 _BATCH_CELLS = 1 << 22
@@ -117,6 +130,32 @@ class AutomatonTables:
     accepting_sink: np.ndarray
     rejecting: np.ndarray
     rejecting_no_eps: np.ndarray
+    _constant: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict, repr=False)
+
+    def constant_word(self, letter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the automaton does on the constant word ``letter letter letter ...``.
+
+        Returns ``(good, good_no_eps, jumps)``, boolean arrays over the states: ``good[q]``
+        when some run from ``q`` (epsilon-edges allowed, as in :meth:`LDBA.accepts`) accepts
+        the word, ``good_no_eps[q]`` the same without epsilon-edges, and ``jumps[q]`` when an
+        epsilon-edge can still be taken on a run from ``q``. Cached per letter.
+        """
+        hit = self._constant.get(int(letter))
+        if hit is None:
+            n = self.n_states
+            x = np.array([int(letter)], dtype=np.int64)
+            nxt = [int(self.step_state(q, x)[0]) for q in range(n)]
+            lsucc = [[t] if t >= 0 else [] for t in nxt]
+            full = [sorted(set(lsucc[q]) | {int(t) for t in np.flatnonzero(self.epsilon[q])})
+                    for q in range(n)]
+            has_eps = [bool(self.epsilon[q].any()) for q in range(n)]
+            jumps = np.array([any(has_eps[r] for r in _reach(full, [q])) for q in range(n)],
+                             dtype=bool)
+            hit = (~_rejecting(n, full, self.accepting), ~_rejecting(n, lsucc, self.accepting),
+                   jumps)
+            self._constant[int(letter)] = hit
+        return hit
 
     def step_state(self, q: int, letters: np.ndarray) -> np.ndarray:
         """``delta(q, x)`` for one state ``q >= 0`` and many letters; -1 is the sink."""
@@ -231,6 +270,31 @@ class _Context:
     simulator: Simulator
     fsc: FiniteStateController | None
     never: bool  # epsilon rule "never" for a policy that does not choose epsilon-moves
+    own_epsilon: bool  # the policy chooses its epsilon-moves itself (the rule is ignored)
+    absorbing: np.ndarray  # (S,) bool: states that every action keeps with probability 1
+
+
+def absorbing_states(model: POMDP) -> np.ndarray:
+    """The indices of the states that every action keeps with probability exactly 1.
+
+    A belief that is the point mass on such a state never changes again: ``e_s T[a] = e_s``
+    and ``e_s * Z[a][:, o]`` normalises back to ``e_s`` exactly, in floating point too,
+    whatever the action and the observation. The belief word is then constant.
+    """
+    import scipy.sparse as sp
+
+    ok = np.ones(model.n_states, dtype=bool)
+    for M in model.T:
+        if sp.issparse(M):
+            m = sp.csr_array(M)
+            diag = np.asarray(m.diagonal())
+            nnz = np.asarray((m != 0).sum(axis=1)).ravel()
+        else:
+            arr = np.asarray(M)
+            diag = np.diagonal(arr)
+            nnz = np.count_nonzero(arr, axis=1)
+        ok &= (diag == 1.0) & (nnz == 1)
+    return np.flatnonzero(ok)
 
 
 def _make_context(product: Product, policy: Any, epsilon: Any,
@@ -244,8 +308,35 @@ def _make_context(product: Product, policy: Any, epsilon: Any,
         fsc = policy  # vectorised below: its actions and memory are plain tables
     return _Context(
         product.model, product, controller, tables or automaton_tables(product.ldba),
-        Simulator(product.model), fsc, epsilon == "never" and not own_eps,
+        Simulator(product.model), fsc, epsilon == "never" and not own_eps, own_eps,
+        np.isin(np.arange(product.model.n_states), absorbing_states(product.model)),
     )
+
+
+def _epsilon_name(ctx: _Context, epsilon: Any) -> str:
+    """Who resolved the epsilon-moves, for ``parameters["epsilon"]``: ``"optimal"`` (the
+    verifier), ``"policy"`` (a policy that chooses its own jumps; the rule was ignored), or
+    the rule used for a policy that does not choose them."""
+    if ctx.controller.epsilon_by_verifier:
+        return "optimal"
+    if ctx.own_epsilon:
+        return "policy"
+    return epsilon if isinstance(epsilon, str) else "user rule"
+
+
+def _absorbed(ctx: _Context, runs: _Runs) -> np.ndarray:
+    """Which active runs sit at an absorbing belief: the hidden state is absorbing (see
+    :func:`absorbing_states`) and the belief is exactly the point mass on it."""
+    out = np.zeros(runs.idx.size, dtype=bool)
+    if runs.idx.size == 0 or not ctx.absorbing.any():
+        return out
+    rows = np.flatnonzero(ctx.absorbing[runs.s])
+    if rows.size == 0:
+        return out
+    Bc = runs.B[rows]
+    point = (Bc[np.arange(rows.size), runs.s[rows]] == 1.0) & (np.count_nonzero(Bc, axis=1) == 1)
+    out[rows[point]] = True
+    return out
 
 
 def _check_actions(a: Any, n: int, limit: int) -> np.ndarray:
@@ -391,6 +482,22 @@ def _chunk_all_runs(ctx: _Context, n: int, rng: np.random.Generator, horizon: in
             S, C = S[keep], C[keep]
             if W is not None and V is not None:
                 W, V = W[keep], V[keep]
+        ab = _absorbed(ctx, runs)
+        if ab.any():
+            # The belief word is constant from here: some run of the LDBA accepts it or none.
+            rows = np.flatnonzero(ab)
+            lt = ctx.product.letters(runs.B[rows])
+            ok = np.zeros(rows.size, dtype=bool)
+            for x in np.unique(lt):
+                sel = lt == x
+                ok[sel] = (S[rows[sel]] & tab.constant_word(int(x))[0]).any(axis=1)
+            outcome[runs.idx[rows[ok]]] = ACCEPTED_ABSORBED
+            outcome[runs.idx[rows[~ok]]] = REJECTED_ABSORBED
+            keep = ~ab
+            runs.keep(keep)
+            S, C = S[keep], C[keep]
+            if W is not None and V is not None:
+                W, V = W[keep], V[keep]
         if t == horizon or runs.idx.size == 0:
             break
         letters = ctx.product.letters(runs.B)
@@ -437,6 +544,30 @@ def _chunk_one_run(ctx: _Context, n: int, rng: np.random.Generator, horizon: int
             keep = ~dec
             runs.keep(keep)
             q, visited = q[keep], visited[keep]
+        ab = _absorbed(ctx, runs)
+        if ab.any():
+            # The belief word is constant from here (q >= 0: the sink was decided above).
+            rows = np.flatnonzero(ab)
+            lt = ctx.product.letters(runs.B[rows])
+            yes = np.zeros(rows.size, dtype=bool)
+            no = np.zeros(rows.size, dtype=bool)
+            for x in np.unique(lt):
+                sel = np.flatnonzero(lt == x)
+                good, good_no_eps, jumps = tab.constant_word(int(x))
+                qq = q[rows[sel]]
+                if ctx.never:  # no jumps: one deterministic run of the automaton
+                    yes[sel] = good_no_eps[qq]
+                    no[sel] = ~good_no_eps[qq]
+                else:  # the policy's jumps are still open where jumps[q]: undecided there
+                    yes[sel] = good[qq] & ~jumps[qq]
+                    no[sel] = ~good[qq]
+            outcome[runs.idx[rows[yes]]] = ACCEPTED_ABSORBED
+            outcome[runs.idx[rows[no]]] = REJECTED_ABSORBED
+            keep = np.ones(runs.idx.size, dtype=bool)
+            keep[rows[yes | no]] = False
+            if not keep.all():
+                runs.keep(keep)
+                q, visited = q[keep], visited[keep]
         if t == horizon or runs.idx.size == 0:
             break
         a = runs.actions(q)
@@ -468,46 +599,6 @@ def _chunk_one_run(ctx: _Context, n: int, rng: np.random.Generator, horizon: int
 # -- shipping the work to other processes --------------------------------------------------------
 
 
-def _ldba_spec(ldba: Any) -> dict[str, Any]:
-    from automata.ldba import guard_cubes
-
-    return {
-        "aps": tuple(ldba.aps),
-        "initial": ldba.initial,
-        "edges": [[(e.target, guard_cubes(ldba.bdd, e.guard, ldba.n_aps)) for e in es]
-                  for es in ldba.edges],
-        "epsilon": ldba.epsilon,
-        "accepting": ldba.accepting,
-        "initial_component": ldba.initial_component,
-        "state_names": ldba.state_names,
-        "name": ldba.name,
-    }
-
-
-def _ldba_from_spec(spec: dict[str, Any]) -> Any:
-    """Rebuild the LDBA (with a fresh BDD manager) from the cube table of its guards."""
-    from automata.ldba import LDBA, Edge, new_manager
-
-    n_aps = len(spec["aps"])
-    bdd = new_manager(n_aps)
-    edges = []
-    for es in spec["edges"]:
-        row = []
-        for target, cubes in es:
-            g = bdd.false
-            for mask, value in cubes:
-                c = bdd.true
-                for i in range(n_aps):
-                    if mask >> i & 1:
-                        v = bdd.var(f"a{i}")
-                        c = c & (v if value >> i & 1 else ~v)
-                g = g | c
-            row.append(Edge(g, target))
-        edges.append(tuple(row))
-    return LDBA(spec["aps"], spec["initial"], tuple(edges), spec["epsilon"], spec["accepting"],
-                spec["initial_component"], bdd, spec["state_names"], spec["name"])
-
-
 def _payload(product: Product, policy: Any, epsilon: Any, tables: AutomatonTables) -> bytes:
     if isinstance(policy, Controller):
         raise PolicyError("a Controller is bound to one product and cannot be sent to worker "
@@ -516,7 +607,7 @@ def _payload(product: Product, policy: Any, epsilon: Any, tables: AutomatonTable
     fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}
     fields["regions"] = dict(model.regions)
     data = {
-        "model": fields, "ldba": _ldba_spec(product.ldba), "margin": product.labeler.margin,
+        "model": fields, "ldba": product.ldba, "margin": product.labeler.margin,
         "policy": policy, "epsilon": epsilon, "tables": tables,
     }
     try:
@@ -545,7 +636,7 @@ def _worker_context(payload: bytes, token: str) -> _Context:
 
         data = pickle.loads(payload)
         model = POMDP(**data["model"])
-        prod = make_product(model, _ldba_from_spec(data["ldba"]), margin=data["margin"])
+        prod = make_product(model, data["ldba"], margin=data["margin"])
         ctx = _make_context(prod, data["policy"], data["epsilon"], data["tables"])
         while len(_WORKER_CACHE) >= 2:  # one verification at a time, keep it small
             _WORKER_CACHE.pop(next(iter(_WORKER_CACHE)))
@@ -676,31 +767,51 @@ def _seed_info(rng: np.random.Generator) -> dict[str, Any]:
 
 
 def _counts(outcome: np.ndarray) -> dict[str, int]:
-    c = np.bincount(outcome.astype(np.int64), minlength=4)
+    c = np.bincount(outcome.astype(np.int64), minlength=6)
     return {
-        "accepted_exactly": int(c[ACCEPTED_EXACTLY]),
-        "rejected_exactly": int(c[REJECTED_EXACTLY]),
+        "accepted_exactly": int(c[ACCEPTED_EXACTLY] + c[ACCEPTED_ABSORBED]),
+        "rejected_exactly": int(c[REJECTED_EXACTLY] + c[REJECTED_ABSORBED]),
         "accepted_by_horizon": int(c[ACCEPTED_BY_HORIZON]),
         "rejected_by_horizon": int(c[REJECTED_BY_HORIZON]),
+        "decided_at_absorbing_belief": int(c[ACCEPTED_ABSORBED] + c[REJECTED_ABSORBED]),
     }
 
 
-def _horizon_notes(d: dict[str, int], n: int, horizon: int, window: int,
-                   confidence: float) -> tuple[list[str], dict[str, Any]]:
-    judged = d["accepted_by_horizon"] + d["rejected_by_horizon"]
-    extra: dict[str, Any] = {"judged_by_horizon": judged}
-    if judged == 0:
-        return ["every run was decided exactly (it entered an accepting or a rejecting sink)"], \
-            extra
+def _sound_interval(d: dict[str, int], n: int, confidence: float) -> tuple[float, float]:
+    """The horizon-free interval: Clopper--Pearson lower end of the runs accepted exactly, upper
+    end of the runs not rejected exactly. Each end fails with probability at most
+    ``(1 - confidence) / 2`` (the exactly accepted share is at most ``P``, the not exactly
+    rejected share at least ``P``), so both hold together with probability ``confidence``."""
     lo, _ = clopper_pearson(d["accepted_exactly"], n, confidence)
     _, hi = clopper_pearson(n - d["rejected_exactly"], n, confidence)
-    extra["interval_horizon_free"] = [lo, hi]
-    return [
-        f"{judged} of {n} runs ({100 * judged / n:.3g}%) were not decided exactly within "
-        f"{horizon} steps and were judged by the horizon rule (an accepting state seen in the "
-        f"last {window} steps); the interval is for that judgement. Counting them all as "
-        f"rejecting / accepting gives [{lo:.6g}, {hi:.6g}] (interval_horizon_free)"
-    ], extra
+    return float(lo), float(hi)
+
+
+def _estimate_kind(horizon: int, window: int, judged: int) -> str:
+    kind = f"horizon rule (accepting in the last {window} of {horizon} steps)"
+    if judged == 0:
+        kind += "; every run was decided exactly, so it is the plain share of accepted runs"
+    return kind
+
+
+def _horizon_notes(d: dict[str, int], n: int, horizon: int, window: int,
+                   lo: float, hi: float) -> list[str]:
+    judged = d["accepted_by_horizon"] + d["rejected_by_horizon"]
+    notes = []
+    if judged == 0:
+        notes.append("every run was decided exactly (an accepting or rejecting sink of the "
+                     "automaton, or an absorbing belief)")
+    else:
+        notes.append(
+            f"{judged} of {n} runs ({100 * judged / n:.3g}%) were not decided exactly within "
+            f"{horizon} steps: the sound interval [{lo:.6g}, {hi:.6g}] counts them as failing, "
+            f"then as satisfying; only the estimate judges them by the horizon rule (an "
+            f"accepting state seen in the last {window} steps), a heuristic")
+    k = d.get("decided_at_absorbing_belief", 0)
+    if k:
+        notes.append(f"{k} runs were decided at an absorbing belief (the point mass on a state "
+                     "no action leaves: the belief word is constant from there on)")
+    return notes
 
 
 # -- the verifiers -------------------------------------------------------------------------------
@@ -723,15 +834,20 @@ def verify_montecarlo(
     batch: int | None = None,
     progress: Any = None,
 ) -> VerificationResult:
-    """Estimate ``P(the Büchi condition holds)`` of ``policy`` on ``product`` by simulation.
+    """Bound ``P(satisfy)`` (the Büchi condition holds) of ``policy`` on ``product`` by simulation.
 
     ``runs`` independent runs of the true POMDP (default: the Okamoto / Chernoff--Hoeffding
     number for ``precision`` and ``confidence``, :func:`~verification.stats.okamoto_sample_size`)
-    give ``value = accepted / runs`` and a ``confidence`` interval (``interval="clopper-pearson"``,
-    exact, or ``"wilson"``) as ``lower`` / ``upper``. ``epsilon`` is the epsilon rule of
-    :func:`toolkit.policy.as_controller`. Runs not decided by an accepting or rejecting sink
-    within ``horizon`` steps are judged by the horizon rule over the last ``window`` steps
-    (default ``horizon // 2``); ``details`` counts each kind, ``notes`` says so.
+    are each decided exactly (an accepting or rejecting sink, an absorbing belief) or not within
+    ``horizon`` steps. ``lower`` / ``upper`` are the sound ``confidence`` interval for
+    ``P(satisfy)``: Clopper--Pearson, the undecided runs counted as failing for ``lower`` and as
+    satisfying for ``upper``. ``estimate`` (and ``value``) is the share of accepted runs with
+    the undecided ones judged by the horizon rule over the last ``window`` steps (default
+    ``horizon // 2``), a heuristic named by ``estimate_kind``; ``estimate_interval`` is a
+    ``confidence`` interval (``interval="clopper-pearson"`` or ``"wilson"``) for the
+    probability of that judgement, not for ``P(satisfy)``. ``epsilon`` is the epsilon rule of
+    :func:`toolkit.policy.as_controller` (``parameters["epsilon"]`` says ``"policy"`` when the
+    policy chooses its own jumps); ``details`` counts each kind of decision, ``notes`` says so.
 
     ``rng`` is the only source of randomness: chunk ``i`` of ``batch`` runs uses the ``i``-th
     generator spawned from it, so the result depends on the seed, ``runs`` and ``batch`` only.
@@ -773,10 +889,13 @@ def verify_montecarlo(
         runner.close()
     outcome = np.concatenate(parts)
     k = int(np.count_nonzero(outcome & 1))
-    lo, hi = interval_fn(k, n, c)
+    est_lo, est_hi = interval_fn(k, n, c)
     d: dict[str, Any] = _counts(outcome)
-    notes, extra = _horizon_notes(d, n, h, w, c)
-    d.update(extra)
+    lo, hi = _sound_interval(d, n, c)
+    judged = d["accepted_by_horizon"] + d["rejected_by_horizon"]
+    notes = _horizon_notes(d, n, h, w, lo, hi)
+    d.update({"judged_by_horizon": judged, "interval_horizon_free": [lo, hi],
+              "horizon_estimate": k / n})
     seconds = time.perf_counter() - start
     d.update({"belief_steps": steps, "belief_steps_per_second": steps / seconds if seconds else
               math.inf, "chunks": len(sizes), "chunk_seconds": sim_seconds})
@@ -785,14 +904,17 @@ def verify_montecarlo(
                      "belief word was followed at once")
     params: dict[str, Any] = {
         "horizon": h, "window": w, "precision": float(precision), "runs_from": runs_from,
-        "interval": method, "epsilon": epsilon if isinstance(epsilon, str) else "user rule",
-        **_seed_info(rng), "workers": nw if executor is None else None,
+        "interval": method, "sound_interval": "clopper-pearson",
+        "epsilon": _epsilon_name(ctx, epsilon), **_seed_info(rng),
+        "workers": nw if executor is None else None,
         "executor": None if runner.executor is None else type(runner.executor).__name__,
         "batch": b,
     }
     return VerificationResult(
-        method="montecarlo", value=k / n, lower=float(lo), upper=float(hi), confidence=c,
+        method="montecarlo", value=k / n, lower=lo, upper=hi, confidence=c,
         seconds=seconds, runs=n, parameters=params, details=d, notes=tuple(notes),
+        estimate=k / n, estimate_kind=_estimate_kind(h, w, judged),
+        estimate_interval=(est_lo, est_hi),
     )
 
 
@@ -943,7 +1065,7 @@ def sprt(
         successes=succ, llr=float(sprt_llr(succ, fail, p_lo, p_hi)),
         seconds=time.perf_counter() - start,
         parameters={"horizon": h, "window": w, "max_runs": cap, "batch": b,
-                    "epsilon": epsilon if isinstance(epsilon, str) else "user rule",
+                    "epsilon": _epsilon_name(ctx, epsilon),
                     **_seed_info(rng), "workers": nw if executor is None else None,
                     "executor": None if runner.executor is None else
                     type(runner.executor).__name__},

@@ -5,28 +5,32 @@ from __future__ import annotations
 
 import importlib.util
 import io
+import itertools
+import pickle
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from automata.ldba import LDBA
 from automata.translator import translate
 from toolkit.domains import exact_landmark_gridworld
 from toolkit.errors import IltlError, ModelError
 from toolkit.model import POMDP
 from toolkit.policy import AlphaVectorPolicy, BeliefPolicy, FiniteStateController
 from toolkit.product import product
+from verification.exact import verify_exact
 from verification.montecarlo import (
     MonteCarloError,
-    _ldba_from_spec,
-    _ldba_spec,
     automaton_tables,
     sprt,
     verify_montecarlo,
 )
-from verification.stats import okamoto_sample_size
+from verification.result import VerificationResult
+from verification.stats import clopper_pearson, okamoto_sample_size, wilson
 
 UNTIL = "(P(hazard) < 0.1) U (P(goal) > 0.8)"
 PAPER = "F G (P(hazard) < 0.1) | F G (P(goal) > 0.8)"
@@ -98,10 +102,16 @@ def test_result_object_fields() -> None:
     assert r.lower <= r.value <= r.upper and r.lower <= exact <= r.upper
     d = r.details
     assert d["accepted_exactly"] + d["rejected_exactly"] == 3000
-    assert r.value == d["accepted_exactly"] / 3000
+    assert r.value == r.estimate == d["accepted_exactly"] / 3000
+    # every run decided: the sound interval is Clopper-Pearson on the accepted runs, and the
+    # estimate's interval is the one asked for (Wilson)
+    assert (r.lower, r.upper) == clopper_pearson(d["accepted_exactly"], 3000, 0.99)
+    assert r.estimate_interval == wilson(d["accepted_exactly"], 3000, 0.99)
+    assert r.undecided == 0 and "every run decided exactly" in str(r).splitlines()[0]
     assert d["belief_steps"] > 3000
     p = r.parameters
     assert (p["horizon"], p["window"], p["interval"], p["seed"]) == (60, 10, "wilson", 5)
+    assert p["sound_interval"] == "clopper-pearson"
     assert any("decided exactly" in n for n in r.notes)
     assert '"method": "montecarlo"' in r.to_json()
 
@@ -155,12 +165,16 @@ def test_dask_local_cluster() -> None:
 # -- the horizon rule and the exact sinks, on words known in closed form -----------------------
 
 
-def _two_states(stay: bool) -> POMDP:
-    """One action, one observation: the belief is a point mass that swaps a <-> b each step
-    (or stays at a with ``stay``), so the belief word is a, b, a, b, ... (or a, a, a, ...)."""
+def _two_states(stay: bool, absorbing: bool = False) -> POMDP:
+    """One observation: under action ``go`` the belief is a point mass that swaps a <-> b each
+    step (or stays at a with ``stay``), so the belief word is a, b, a, b, ... (or a, a, ...).
+    A second action ``swap`` (never played here) keeps ``a`` from being absorbing, so that the
+    runs are left to the horizon rule; ``absorbing=True`` (with ``stay``) leaves it out."""
     T = np.eye(2) if stay else np.array([[0.0, 1.0], [1.0, 0.0]])
-    return POMDP.create(["a", "b"], ["go"], ["o"], [T], np.ones((1, 2, 1)), np.zeros((1, 2)),
-                        0.9, [1.0, 0.0])
+    Ts = [T] if absorbing else [T, np.array([[0.0, 1.0], [1.0, 0.0]])]
+    A = len(Ts)
+    return POMDP.create(["a", "b"], ["go", "swap"][:A], ["o"], Ts, np.ones((A, 2, 1)),
+                        np.zeros((A, 2)), 0.9, [1.0, 0.0])
 
 
 @pytest.mark.parametrize(
@@ -191,11 +205,50 @@ def test_decisions_on_deterministic_words(formula: str, stay: bool, code: int,
                           rng=np.random.default_rng(0), progress=False)
     names = {1: "accepted_exactly", 0: "rejected_exactly", 3: "accepted_by_horizon",
              2: "rejected_by_horizon"}
+    truth = float(code & 1)
     if epsilon == "optimal":
         assert r.details[names[code]] == 5, r.details
     elif "|" not in formula:
         # One tracked run, jumping at the first chance: same verdict (possibly decided earlier).
         assert r.value == code & 1, r.details
+    else:  # the first jump goes to the F G branch, whose p fails every other step
+        assert r.details["rejected_exactly"] == 5, r.details
+        truth = 0.0
+    # the sound interval holds the truth whatever the horizon rule says
+    assert r.lower <= truth <= r.upper
+
+
+@pytest.mark.parametrize(
+    ("formula", "accepted"),
+    [
+        ("G (P(a) > 0.5)", True),
+        ("F G (P(a) > 0.5)", True),
+        ("G F (P(b) > 0.5)", False),
+        ("F G (P(b) > 0.5) | G F (P(a) > 0.5)", True),
+        ("X X (P(b) > 0.5)", False),
+    ],
+)
+@pytest.mark.parametrize("epsilon", ["optimal", "first", "never"])
+def test_an_absorbing_belief_decides_the_run(formula: str, accepted: bool,
+                                             epsilon: str) -> None:
+    """The point mass on a state that no action leaves: the word a, a, a, ... is decided on
+    the automaton at once (or once the policy's jump is taken), not by the horizon rule."""
+    model = _two_states(True, absorbing=True)
+    ldba = translate(formula)
+    prod = product(model, ldba)
+    truth = ldba.accepts([], [int(prod.letters(np.eye(2)[[0]])[0])])
+    r = verify_montecarlo(prod, lambda b: 0, runs=5, horizon=40, window=10, epsilon=epsilon,
+                          rng=np.random.default_rng(0), progress=False)
+    assert r.details["judged_by_horizon"] == 0, r.details
+    if epsilon == "optimal":
+        assert truth == accepted
+        assert r.details["accepted_exactly" if accepted else "rejected_exactly"] == 5
+        assert r.lower <= float(accepted) <= r.upper and r.estimate == float(accepted)
+    elif epsilon == "never":  # no jumps: F G p and the disjunction's F G branch cannot accept
+        want = accepted and "F G" not in formula
+        assert r.estimate == float(want) and r.lower <= float(want) <= r.upper
+    else:
+        assert r.details["accepted_exactly"] + r.details["rejected_exactly"] == 5
 
 
 def test_sinks_of_the_automaton_tables() -> None:
@@ -208,12 +261,13 @@ def test_sinks_of_the_automaton_tables() -> None:
     assert t.accepting_sink.all()
 
 
-def test_ldba_rebuilt_from_cubes_steps_like_the_original() -> None:
+def test_ldba_sent_to_workers_steps_like_the_original() -> None:
     rng = np.random.default_rng(4)
     for f in (PAPER, UNTIL, "G F (P(goal) > 0.5) & F G (P(hazard) <= 0.2)",
               "(P(goal) > 0.3) R (P(hazard) < 0.2)"):
         ldba = translate(f)
-        copy = _ldba_from_spec(_ldba_spec(ldba))
+        copy = pickle.loads(pickle.dumps(ldba))  # what the workers receive
+        assert copy.good_for_mdps == ldba.good_for_mdps
         assert copy.epsilon_edges == ldba.epsilon_edges
         assert copy.accepting == ldba.accepting and copy.initial == ldba.initial
         Q = rng.integers(0, ldba.n_states, 200)
@@ -255,7 +309,7 @@ def test_epsilon_rules_differ_where_they_should() -> None:
     model = exact_landmark_gridworld(absorbing=((3, 3),))
     prod = product(model, translate(PAPER))
     pol = _north_then_east(model)
-    common = dict(runs=400, horizon=60, window=10, progress=False)
+    common: dict[str, Any] = {"runs": 400, "horizon": 60, "window": 10, "progress": False}
     opt = verify_montecarlo(prod, pol, rng=np.random.default_rng(1), **common)
     never = verify_montecarlo(prod, pol, epsilon="never", rng=np.random.default_rng(1),
                               **common)
@@ -264,10 +318,6 @@ def test_epsilon_rules_differ_where_they_should() -> None:
 
 
 def test_against_exact_verifier_on_the_grid_world() -> None:
-    if importlib.util.find_spec("verification.exact") is None:
-        pytest.skip("verification.exact is not available")
-    from verification.exact import verify_exact
-
     model = exact_landmark_gridworld(absorbing=((3, 3), (1, 2)), slip=0.3)
     prod = product(model, translate(PAPER))
     pol = _north_then_east(model)
@@ -408,14 +458,14 @@ _FORMULAS = (
     "F G (P(s0) > 0.5) | G F (P(s1) > 0.5)",
     "X X (P(s2) > 0.5) | F (P(s1) > 0.5 & X (P(s1) > 0.5))",
 )
-_LDBAS: dict[str, object] = {}
+_LDBAS: dict[str, LDBA] = {}
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.permutations(list(range(5))), st.sampled_from(_FORMULAS), st.integers(0, 4))
-def test_exact_decisions_agree_with_the_automaton_on_periodic_words(perm, formula, start):
+def _periodic(perm: tuple[int, ...] | list[int], formula: str,
+              start: int) -> tuple[bool, int, VerificationResult]:
     """A permutation model with one observation: the belief word is the periodic orbit of the
-    start state, whose acceptance ``LDBA.accepts`` decides independently."""
+    start state, whose acceptance ``LDBA.accepts`` decides independently. Returns the truth,
+    the orbit's length and one Monte Carlo run's result."""
     n = len(perm)
     T = np.zeros((n, n))
     T[np.arange(n), perm] = 1.0
@@ -430,10 +480,43 @@ def test_exact_decisions_agree_with_the_automaton_on_periodic_words(perm, formul
     truth = ldba.accepts([], [int(x) for x in prod.letters(np.eye(n)[orbit])])
     r = verify_montecarlo(prod, lambda b: 0, runs=1, horizon=12, window=6,
                           rng=np.random.default_rng(0), progress=False)
-    if r.details["accepted_exactly"]:
-        assert truth
-    if r.details["rejected_exactly"]:
-        assert not truth
-    if r.details["judged_by_horizon"] and len(orbit) <= 3:
-        # a short cycle seen many times within the window: the horizon rule is right
-        assert r.value == float(truth)
+    return truth, len(orbit), r
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.permutations(list(range(5))), st.sampled_from(_FORMULAS), st.integers(0, 4))
+def test_exact_decisions_agree_with_the_automaton_on_periodic_words(perm, formula, start):
+    truth, _, r = _periodic(perm, formula, start)
+    d = r.details
+    assert d["accepted_exactly"] + d["rejected_exactly"] + d["judged_by_horizon"] == 1
+    # an exact decision is never wrong, and the sound interval always holds the truth
+    assert not (d["accepted_exactly"] and not truth)
+    assert not (d["rejected_exactly"] and truth)
+    assert r.lower <= float(truth) <= r.upper
+
+
+def test_periodic_words_every_kind_of_decision_occurs_and_is_right() -> None:
+    """A fixed sample of permutations (fixed points, 2-, 3- and 5-cycles), every formula and
+    start: each kind of decision happens, and each one is right (the horizon rule on orbits of
+    length at most 3, which the window of 6 sees twice)."""
+    perms = [(0, 1, 2, 3, 4), (1, 0, 2, 4, 3), (1, 2, 0, 4, 3), (1, 2, 3, 4, 0),
+             (2, 0, 1, 3, 4)]
+    seen = {"accepted_exactly": 0, "rejected_exactly": 0, "absorbing": 0, "horizon": 0}
+    for perm, formula, start in itertools.product(perms, _FORMULAS, range(5)):
+        truth, length, r = _periodic(perm, formula, start)
+        d = r.details
+        if d["accepted_exactly"]:
+            assert truth, (perm, formula, start)
+            seen["accepted_exactly"] += 1
+        elif d["rejected_exactly"]:
+            assert not truth, (perm, formula, start)
+            seen["rejected_exactly"] += 1
+        else:
+            assert d["judged_by_horizon"] == 1 and (r.lower, r.upper) == (0.0, 1.0)
+            if length <= 3:
+                assert r.estimate == float(truth), (perm, formula, start)
+                seen["horizon"] += 1
+        seen["absorbing"] += d["decided_at_absorbing_belief"]
+        if d["decided_at_absorbing_belief"]:
+            assert length == 1  # only fixed points are absorbing here
+    assert all(v > 0 for v in seen.values()), seen
