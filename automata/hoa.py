@@ -722,7 +722,7 @@ def _acc_text(cond: Any) -> str:
 # ================================================================================================
 
 
-def from_hoa(text: str, *, file: str = "<string>") -> LDBA:
+def from_hoa(text: str, *, file: str = "<string>", assume_good_for_mdps: bool = False) -> LDBA:
     """Read one HOA v1 automaton with Büchi acceptance into an :class:`LDBA`.
 
     Supported: the headers ``HOA``, ``States`` (optional: it is then inferred), ``Start``
@@ -745,6 +745,15 @@ def from_hoa(text: str, *, file: str = "<string>") -> LDBA:
     edges that stay within ``Q_I`` must be deterministic ("not limit-deterministic"
     otherwise).
 
+    Good for MDPs: a limit-deterministic automaton can accept the right language and still
+    make the verifier's ``"optimal"`` epsilon rule wrong, when its jumps must guess the future
+    (see ``docs/hoa.md``). Whether an imported automaton is good for MDPs is not checked, so
+    the result is marked ``good_for_mdps=True`` only when it has no epsilon-edges (it is then
+    deterministic: nothing to guess) or when the caller passes ``assume_good_for_mdps=True``
+    (the caller's responsibility: for instance for Owl's ``ltl2ldba`` automata, built for
+    MDPs). Otherwise :func:`toolkit.policy.as_controller` refuses the ``"optimal"`` rule on
+    it. This holds for the text :func:`to_hoa` writes too: HOA has no place for the mark.
+
     Raises :class:`toolkit.errors.ParseError` (``file:line:column: message``) for text that
     is not valid or not supported HOA, and :class:`LDBAError` for an automaton that is not
     limit-deterministic.
@@ -752,7 +761,10 @@ def from_hoa(text: str, *, file: str = "<string>") -> LDBA:
     if not isinstance(text, str):
         raise LDBAError(f"from_hoa expects HOA text (str), got {type(text).__name__}")
     aut = _Parser(text, file).automaton()
-    return _build(aut, file)
+    ldba = _build(aut, file)
+    trusted = bool(assume_good_for_mdps) or ldba.is_deterministic
+    return ldba if ldba.good_for_mdps == trusted else dataclasses.replace(
+        ldba, good_for_mdps=trusted)
 
 
 def _letter_text(bdd: Any, guard: Any, aps: Sequence[Any]) -> str:

@@ -17,6 +17,14 @@ removed by the translator). A deterministic Büchi automaton is the special case
 A letter is an integer whose bit ``i`` is the truth value of ``aps[i]``, the bit vectors that
 :mod:`automata.labels` computes from beliefs (the paper's eq. "labels"). The automaton reads the
 label of the belief it leaves (``docs/corrections.md``, section 2).
+
+Good for MDPs. Accepting the right language is not enough for the verifier's ``"optimal"``
+epsilon rule (:mod:`toolkit.policy`), which resolves the epsilon-jumps by maximising over
+strategies that see the past only: the automaton must also be *good for MDPs* (a jump never
+has to guess the future). :attr:`LDBA.good_for_mdps` records whether it is known to be:
+:func:`automata.translate` builds such automata (SEJK16's construction and its Master-Theorem
+variant), deterministic ones trivially are, and :func:`automata.hoa.from_hoa` marks imported
+automata with epsilon-edges as not known to be (``assume_good_for_mdps=True`` overrides).
 """
 
 from __future__ import annotations
@@ -107,6 +115,14 @@ class LDBA:
 
     ``str(ldba)`` is its HOA text (as Spot's automata print); in a notebook it shows itself as
     an SVG diagram. ``ldba.step(q, letter)`` and ``ldba.step_batch`` follow letter edges.
+
+    ``good_for_mdps`` says whether the automaton is known to be good for MDPs, i.e. whether
+    the verifier may resolve its epsilon-jumps by maximising (the ``"optimal"`` epsilon rule
+    of :func:`toolkit.policy.as_controller`, which refuses it otherwise). The translator's
+    automata are; :func:`automata.hoa.from_hoa` sets it False for imported automata with
+    epsilon-edges. Code that builds an LDBA by hand passes ``good_for_mdps=True`` to vouch
+    for it (the default is False; without epsilon-edges it makes no difference). :attr:`trusted_for_optimal` is what the check reads.
+    Copies (``copy``, ``dataclasses.replace``) and pickles keep it.
     """
 
     aps: tuple[Any, ...]
@@ -118,6 +134,7 @@ class LDBA:
     bdd: Any
     state_names: tuple[str, ...] = ()
     name: str = ""
+    good_for_mdps: bool = False
 
     # -- structure ------------------------------------------------------------------------------
 
@@ -137,6 +154,12 @@ class LDBA:
     def is_deterministic(self) -> bool:
         """True when there are no epsilon-edges (a deterministic Büchi automaton)."""
         return not any(self.epsilon)
+
+    @property
+    def trusted_for_optimal(self) -> bool:
+        """Whether the verifier may resolve the epsilon-jumps by maximising: the automaton is
+        known to be good for MDPs, or it has no epsilon-edges (nothing to guess)."""
+        return bool(self.good_for_mdps) or self.is_deterministic
 
     @property
     def epsilon_edges(self) -> list[tuple[int, int]]:
@@ -228,6 +251,7 @@ class LDBA:
             "accepting": sorted(self.accepting),
             "initial_component": sorted(self.initial_component),
             "deterministic": self.is_deterministic,
+            "good_for_mdps": self.trusted_for_optimal,
             "state_names": [self.state_name(q) for q in range(self.n_states)],
             "edges": [
                 {"from": q, "to": e.target, "guard": self.guard_text(e.guard, names),
@@ -292,6 +316,22 @@ class LDBA:
             f"{self.n_aps} APs, {kind}>"
         )
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # The BDD manager cannot be pickled (dd's manager class is local to a function here),
+        # so a pickle holds the guards as cubes and rebuilds them in a fresh manager.
+        cubes = tuple(tuple((e.target, tuple(guard_cubes(self.bdd, e.guard, self.n_aps)))
+                            for e in es) for es in self.edges)
+        return (_ldba_from_cubes, (self.aps, self.initial, cubes, self.epsilon, self.accepting,
+                                   self.initial_component, self.state_names, self.name,
+                                   self.good_for_mdps))
+
+    def __copy__(self) -> LDBA:
+        return dataclasses.replace(self)  # immutable: the copy shares the BDD manager
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> LDBA:
+        fn, args = self.__reduce__()
+        return fn(*args)
+
     def _repr_svg_(self) -> str | None:
         from automata.draw import svg_or_none
 
@@ -303,6 +343,31 @@ class LDBA:
         if svg is not None:
             bundle["image/svg+xml"] = svg
         return bundle
+
+
+def _ldba_from_cubes(aps: tuple[Any, ...], initial: int,
+                     cubes: tuple[tuple[tuple[int, tuple[tuple[int, int], ...]], ...], ...],
+                     epsilon: tuple[tuple[int, ...], ...], accepting: frozenset[int],
+                     initial_component: frozenset[int], state_names: tuple[str, ...],
+                     name: str, good_for_mdps: bool) -> LDBA:
+    """An LDBA from its guards as cubes ``(mask, value)``, in a fresh BDD manager (unpickling)."""
+    bdd = new_manager(len(aps))
+    var = [bdd.var(f"a{i}") for i in range(len(aps))]
+    edges = []
+    for es in cubes:
+        row = []
+        for target, cs in es:
+            g = bdd.false
+            for mask, value in cs:
+                c = bdd.true
+                for i, v in enumerate(var):
+                    if mask >> i & 1:
+                        c &= v if value >> i & 1 else ~v
+                g |= c
+            row.append(Edge(g, target))
+        edges.append(tuple(row))
+    return LDBA(tuple(aps), initial, tuple(edges), tuple(epsilon), frozenset(accepting),
+                frozenset(initial_component), bdd, tuple(state_names), name, good_for_mdps)
 
 
 def _guard_text(bdd: Any, guard: Any, n_aps: int, names: Sequence[str] | None) -> str:

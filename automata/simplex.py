@@ -159,7 +159,8 @@ def restrict_to_simplex(
                 kept.append(Edge(guard, e.target))
         new_edges.append(tuple(kept))
     pruned = LDBA(ldba.aps, ldba.initial, tuple(new_edges), ldba.epsilon, ldba.accepting,
-                  ldba.initial_component, bdd, ldba.state_names, ldba.name)
+                  ldba.initial_component, bdd, ldba.state_names, ldba.name,
+                  good_for_mdps=ldba.good_for_mdps)
     result = ldba_of(reduce_graph(graph_of(pruned), bdd), pruned)
     report = SimplexReport(
         cubes_checked=checked,

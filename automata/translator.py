@@ -1471,10 +1471,11 @@ def reduce_graph(g: _Graph, bdd: Any) -> _Graph:
 
 
 def ldba_of(g: _Graph, template: LDBA) -> LDBA:
-    """An LDBA from a graph, with the propositions and manager of ``template``."""
+    """An LDBA from a graph, with the propositions, manager and ``good_for_mdps`` mark of
+    ``template`` (the reductions keep an automaton good for MDPs)."""
     if not g.edges:
         return LDBA(template.aps, 0, ((),), ((),), frozenset(), frozenset(), template.bdd,
-                    ("ff",), template.name)
+                    ("ff",), template.name, good_for_mdps=template.good_for_mdps)
     return LDBA(
         aps=template.aps,
         initial=g.initial,
@@ -1485,6 +1486,7 @@ def ldba_of(g: _Graph, template: LDBA) -> LDBA:
         bdd=template.bdd,
         state_names=tuple(g.names),
         name=template.name,
+        good_for_mdps=template.good_for_mdps,
     )
 
 
@@ -1505,6 +1507,9 @@ def translate(
     of ``phi`` in order of first appearance, and letter bit ``i`` is the truth of ``aps[i]``.
     A :class:`TranslationLimitError` stops translations that would exceed ``state_limit``
     states. ``reduce=False`` skips the language-preserving reductions (for testing).
+
+    The result is marked ``good_for_mdps=True``: the verifier may resolve its epsilon-jumps
+    by maximising (the ``"optimal"`` rule of :func:`toolkit.policy.as_controller`).
 
     ``construction`` picks the accepting component: ``"master"`` (Master-Theorem jumps with
     GF obligations), ``"breakpoint"`` (SEJK16-style jumps guessing the G-subformulas, with a
@@ -1572,7 +1577,7 @@ def _translate_one(
     bdd = sym.bdd
     if start < 0:  # the formula is unsatisfiable: no state at all is the smallest automaton
         empty = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                     str(phi))
+                     str(phi), good_for_mdps=True)
         return empty.n_states, lambda: empty, builder.jumped
     from automata.syntax import to_text
 
@@ -1588,8 +1593,10 @@ def _translate_one(
 
     def finish() -> LDBA:
         g.names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
+        # both constructions are built to be good for MDPs (as SEJK16's): the mark that lets
+        # the verifier resolve the jumps by maximising
         template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                        str(phi))
+                        str(phi), good_for_mdps=True)
         return ldba_of(g, template)
 
     return max(len(g.edges), 1), finish, builder.jumped  # ldba_of's empty automaton: 1

@@ -3,13 +3,17 @@ the folding of epsilon-jumps and its inverse, and the errors for invalid or unsu
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import functools
 import itertools
+import pickle
 import re
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_gfm import GUESS as COIN_GUESS
 
 from automata import formula as fm
 from automata.hoa import from_hoa, to_hoa
@@ -91,12 +95,7 @@ formulas = st.recursive(st.sampled_from(PROPS), _grow, max_leaves=6)
 words = st.tuples(st.lists(st.integers(0, 7), max_size=4),
                   st.lists(st.integers(0, 7), min_size=1, max_size=4))
 
-PAIRS = {"checked": 0}
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(phi=formulas, ws=st.lists(words, min_size=16, max_size=16))
-def test_export_import_preserves_acceptance(phi, ws):
+def _export_import_preserves_acceptance(phi: fm.Formula, ws: list, checked: list[int]) -> None:
     try:
         aut = translate(phi)
     except TranslationLimitError:  # pragma: no cover - not with six leaves
@@ -108,16 +107,30 @@ def test_export_import_preserves_acceptance(phi, ws):
     for prefix, loop in ws:
         assert accepts(back, prefix, loop) == accepts(aut, prefix, loop), (
             f"{phi} on {prefix} ({loop})^w\n{text}")
-    PAIRS["checked"] += len(ws)
+    checked.append(len(ws))
     # exporting the re-imported automaton and importing it again changes nothing
     assert to_hoa(from_hoa(to_hoa(back))) == to_hoa(back)
 
 
-def test_round_trip_count():
-    # runs after the property test (file order): 200 formulas x 16 words
-    if PAIRS["checked"] == 0:
-        pytest.skip("run together with test_export_import_preserves_acceptance")
-    assert PAIRS["checked"] >= 3000
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(phi=formulas, ws=st.lists(words, min_size=16, max_size=16))
+def test_export_import_preserves_acceptance(phi, ws):
+    _export_import_preserves_acceptance(phi, ws, [])
+
+
+def test_round_trip_checks_words():
+    # The property above must not pass by checking nothing (every example returning early):
+    # run its body on a run of its own and count the words it compared.
+    checked: list[int] = []
+
+    @settings(max_examples=25, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(phi=formulas, ws=st.lists(words, min_size=16, max_size=16))
+    def run(phi, ws):
+        _export_import_preserves_acceptance(phi, ws, checked)
+
+    run()
+    assert len(checked) >= 20 and sum(checked) >= 20 * 16
 
 
 @pytest.mark.parametrize("text", ["G(a -> F b)", "F G a | G F b", "a U (b R c)", "G F a & F G b",
@@ -577,3 +590,44 @@ def test_mangled_hoa_never_crashes(data):
         assert "\n" not in str(err)
     else:
         check_ldba(aut)
+
+
+# -- good for MDPs: which automata the verifier may resolve by maximising --------------------
+
+# GUESS accepts every word, but the jump from state 0 must guess the second letter (verified
+# on a coin flip in tests/test_gfm.py); here over the proposition "a".
+GUESS = COIN_GUESS.replace('AP: 1 "P(heads) > 0.5"', 'AP: 1 "a"')
+
+
+def test_imported_automata_with_jumps_are_not_trusted():
+    guess = from_hoa(GUESS)
+    assert guess.epsilon_edges and not guess.good_for_mdps and not guess.trusted_for_optimal
+    same_language_as(guess, "true", "a")  # all words: the trouble is not the language
+    assert from_hoa(GUESS, assume_good_for_mdps=True).good_for_mdps
+    assert guess.to_dict()["good_for_mdps"] is False
+    # the translator's automata are trusted; their HOA text, re-imported, is not (HOA has
+    # no place for the mark) unless it is deterministic
+    paper = translate(parse(PAPER))
+    assert paper.good_for_mdps and paper.epsilon_edges and paper.to_dict()["good_for_mdps"]
+    back = from_hoa(to_hoa(paper))
+    assert not back.good_for_mdps and not back.trusted_for_optimal
+    det = from_hoa(to_hoa(translate(parse("G F a & G b"))))
+    assert det.is_deterministic and det.good_for_mdps and det.trusted_for_optimal
+    # deterministic automata need no mark: nothing to guess
+    assert dataclasses.replace(det, good_for_mdps=False).trusted_for_optimal
+
+
+@pytest.mark.parametrize("assume", [False, True])
+def test_copies_and_pickles_keep_the_automaton_and_its_mark(assume):
+    for aut in (translate(parse(PAPER)), from_hoa(GUESS, assume_good_for_mdps=assume)):
+        for other in (copy.copy(aut), copy.deepcopy(aut), pickle.loads(pickle.dumps(aut)),
+                      dataclasses.replace(aut)):
+            assert other.good_for_mdps == aut.good_for_mdps
+            assert to_hoa(other) == to_hoa(aut) and other.to_text() == aut.to_text()
+            assert other.aps == aut.aps and other.epsilon == aut.epsilon
+            check_ldba(other)
+            for prefix, loop in lassos(1 << aut.n_aps, max_prefix=1, max_loop=2):
+                assert other.accepts(prefix, loop) == aut.accepts(prefix, loop)
+    # a pickle has its own BDD manager, a shallow copy shares the immutable one
+    aut = translate(parse(PAPER))
+    assert pickle.loads(pickle.dumps(aut)).bdd is not aut.bdd and copy.copy(aut).bdd is aut.bdd

@@ -24,7 +24,14 @@ Epsilon rules for policies that do not choose epsilon-moves themselves:
     of the Büchi condition. For the LDBAs of :func:`automata.translate` (built, as SEJK16's, to
     be usable for MDPs) this is the probability that the policy's belief sequence satisfies the
     formula, so it is the number users usually mean. Monte Carlo follows every run of the LDBA
-    on the word at once; exact analysis maximises over the epsilon choices.
+    on the word at once; exact analysis maximises over the epsilon choices. That maximum is
+    the satisfaction probability only for automata that are *good for MDPs* (no jump has to
+    guess the future): :func:`as_controller` refuses this rule, with a one-line
+    :class:`PolicyError`, for an LDBA with epsilon-edges that is not marked so
+    (:attr:`automata.ldba.LDBA.good_for_mdps`; :func:`automata.hoa.from_hoa` marks imported
+    ones only when told ``assume_good_for_mdps=True``). The same holds for a controller that
+    leaves its jumps to the verifier (``epsilon_by_verifier``, e.g. a learned policy's default
+    controller).
 ``"never"``
     No epsilon-move is ever taken (only the initial component is used).
 ``"first"``
@@ -191,10 +198,34 @@ class Controller:
         return np.asarray(self._batch(np.atleast_2d(B), np.asarray(Q)), dtype=np.int64)
 
 
+_NOT_GFM = (
+    "this LDBA has epsilon-edges and is not marked good for MDPs (from_hoa marks imported ones "
+    "only with assume_good_for_mdps=True), so maximising over its jumps may understate the "
+    "satisfaction probability"
+)
+
+
+def _refuse_optimal(product: Product, what: str) -> None:
+    """Raise a one-line :class:`PolicyError` when the verifier may not resolve ``product``'s
+    epsilon-jumps by maximising (its LDBA is not known to be good for MDPs)."""
+    if not product.ldba.trusted_for_optimal:
+        raise PolicyError(f"{what}: {_NOT_GFM}; pass another rule (epsilon='never', 'first' or "
+                          "a function; --epsilon on the command line)")
+
+
+def _refuse_verifier_jumps(product: Product, what: str) -> None:
+    """The same refusal for a controller that leaves its epsilon-moves to the verifier."""
+    if not product.ldba.trusted_for_optimal:
+        raise PolicyError(f"{what} leaves its epsilon-moves to the verifier, but {_NOT_GFM}; "
+                          "give a controller that plays its own (for a learned policy: "
+                          "policy.controller(product, epsilon='policy'))")
+
+
 def _epsilon_wrap(
     product: Product, rule: EpsilonRule, inner: Callable[[np.ndarray, int, Hashable], Any]
 ) -> tuple[Callable[[np.ndarray, int, Hashable], Any], bool]:
     if rule == "optimal":
+        _refuse_optimal(product, "epsilon rule 'optimal' refused")
         return inner, True
     if rule == "never":
         return inner, False
@@ -225,12 +256,15 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
     ``epsilon`` is the rule for policies that do not pick epsilon-moves themselves; it is
     ignored for objects with ``act(b, q)``, which choose their own. Policies that do not fit
     the model (alpha vectors of the wrong length, actions out of range) raise
-    :class:`PolicyError`.
+    :class:`PolicyError`, and so does the ``"optimal"`` rule (or a controller that leaves its
+    jumps to the verifier) on an LDBA that is not known to be good for MDPs.
     """
     model = product.model
     if isinstance(policy, Controller):
         if policy.product is not product:
             raise PolicyError("this controller was built for another product")
+        if policy.epsilon_by_verifier:
+            _refuse_verifier_jumps(product, "this controller")
         return policy
     if isinstance(policy, AlphaVectorPolicy):
         policy.check(model)
@@ -266,6 +300,8 @@ def as_controller(policy: Any, product: Product, *, epsilon: EpsilonRule = "opti
         if not isinstance(ctrl, Controller) or ctrl.product is not product:
             raise PolicyError(f"{type(policy).__name__}.controller(product) must return a "
                               "Controller for that product")
+        if ctrl.epsilon_by_verifier:
+            _refuse_verifier_jumps(product, f"{type(policy).__name__}.controller(product)")
         return ctrl
     if hasattr(policy, "act"):
         check = getattr(policy, "check", None)
