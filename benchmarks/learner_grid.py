@@ -53,8 +53,8 @@ def main() -> None:
         est = discounted_return(P, pol, runs=args.runs, horizon=150,
                                 rng=np.random.default_rng(2))
         rows.append((name, v.value, v.lower, v.upper, mc_s, est.mean, est.stderr))
-    print(f"\nlearning: {learn_s:.1f} s, estimate: satisfaction {res.satisfaction:.4f}, "
-          f"value {res.value:.2f}")
+    print(f"\nlearning: {learn_s:.1f} s, estimate: satisfaction {res.graph_satisfaction:.4f}, "
+          f"value {res.graph_value:.2f}")
     print(f"{'policy':10} {'MC sat':>7} {'99% CP interval':>19} {'MC s':>6} "
           f"{'reward':>8} {'+-se':>5}")
     for name, val, lo, hi, s_, rew, se in rows:

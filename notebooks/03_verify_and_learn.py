@@ -81,8 +81,9 @@ from toolkit.learner import learn  # noqa: E402
 res = learn(prod, rng=np.random.default_rng(1), max_seconds=20)
 print(res.summary())
 checked = verify_exact(prod, res.policy)
-print("verified:", checked.value)
-assert checked.value >= exact.value - 1e-9
+print("learner's estimate on its own graph:", res.graph_satisfaction)
+print("the returned policy, verified: sound bounds", [checked.lower, checked.upper])
+assert checked.lower >= exact.upper - 1e-9  # at least as good as the hand-written policy
 
 # %% [markdown]
 # The explored product graph exports to DOT and GraphML (accepting end components filled):

@@ -190,3 +190,80 @@ def test_render_bad_hoa_file(tmp_path):
     res = _run("render", str(bad), "-o", str(tmp_path / "x.svg"))
     assert res.returncode == 2 and str(bad) in res.stderr
     assert not (tmp_path / "x.svg").exists()
+
+
+# -- run -----------------------------------------------------------------------------------------
+
+TIGER_F = 'F G (P("tiger-left") < 0.95) | F G (P("tiger-right") < 0.95)'
+
+
+def test_run_reads_the_formula_saved_with_a_learned_policy(tmp_path, capsys):
+    import numpy as np
+
+    from automata.translator import translate
+    from toolkit.cli import load_model
+    from toolkit.learner import learn
+    from toolkit.product import product
+
+    prod = product(load_model("tiger"), translate(TIGER_F))
+    res = learn(prod, max_seconds=30, max_iterations=2, rng=np.random.default_rng(0))
+    saved, _ = res.policy.save(tmp_path / "p.json")
+    assert main(["run", "tiger", "--policy", str(saved), "--steps", "4", "--json"]) == 0
+    run = json.loads(capsys.readouterr().out)
+    assert run["formula"] == str(prod.ldba.name)
+    assert sum(row["observation"] is not None for row in run["steps"]) == 4
+
+
+class _JumpAtOnce:
+    """A stand-in for a learned policy: its controller(product, epsilon="policy") plays the
+    first epsilon-move, then listens."""
+
+    def __init__(self, prod, log):
+        self.prod, self.log = prod, log
+
+    def act(self, b, q):
+        return 0
+
+    def controller(self, product, *, epsilon="verifier"):
+        from toolkit.policy import Controller
+
+        self.log.append(epsilon)
+        eps = product.epsilon_actions_at
+
+        def act(b, q, m):
+            return eps(q)[0] if eps(q) else 0
+
+        return Controller(product, None, act, None, epsilon == "verifier")
+
+
+def test_run_shows_the_epsilon_moves_the_controller_takes(capsys, monkeypatch):
+    import toolkit.cli as cli
+
+    log: list[str] = []
+    monkeypatch.setattr(cli, "load_policy", lambda spec, prod: _JumpAtOnce(prod, log))
+    assert main(["run", "tiger", "--policy", "x", "--formula", TIGER_F, "--steps", "3",
+                 "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["steps"]
+    assert log == ["policy"]  # the controller with its own jumps, not the verifier's
+    assert [r["action"] for r in rows] == ["eps1", "listen", "listen", "listen"]
+    assert [r["t"] for r in rows] == [0, 0, 1, 2]
+    jump = rows[0]
+    assert jump["observation"] is None and jump["ldba_state"] > 0 and jump["accepting"]
+    assert main(["run", "tiger", "--policy", "x", "--formula", TIGER_F, "--steps", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:2] == ["0", "eps1"] and "*" in lines[1]
+    assert len(lines) == 1 + 3 + 1  # header, the jump and two steps, the summary
+
+
+def test_run_jumps_by_the_first_rule_for_other_policies(capsys):
+    assert main(["run", "tiger", "--policy", "action:listen", "--formula", TIGER_F,
+                 "--steps", "2", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["steps"]
+    assert [r["action"] for r in rows] == ["eps1", "listen", "listen"]
+    assert rows[0]["accepting"] and rows[0]["observation"] is None
+
+
+def test_verify_tolerance_help_says_relative():
+    res = _run("verify", "--help")
+    assert res.returncode == 0
+    assert "relative tolerance on the same support" in " ".join(res.stdout.split())

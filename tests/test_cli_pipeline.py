@@ -38,7 +38,11 @@ def test_solve_run_and_verify_a_learned_policy(tmp_path, capsys):
     assert main(["solve", "tiger", "--budget", "20", "-o", str(pol), "--sarsop", str(sarsop),
                  "--json", "--seed", "1"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["value"] == pytest.approx(19.372, rel=1e-3)
+    assert summary["graph_value"] == pytest.approx(19.372, rel=1e-3)
+    assert summary["satisfaction"]["lower"] == summary["satisfaction"]["upper"] == 1.0
+    reward = summary["reward"]
+    assert reward["lower"] <= 19.372 <= reward["upper"] and reward["runs"] == 500
+    assert "value" not in summary  # the learner's figure only under its own name
     assert pol.exists() and pol.with_suffix(".npz").exists() and sarsop.exists()
     assert main(["run", "tiger", "--policy", str(pol), "--steps", "6", "--json"]) == 0
     run = json.loads(capsys.readouterr().out)

@@ -20,6 +20,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from model_strategies import region, rewards, transitions
 from scipy.optimize import linprog
 from scipy.sparse.linalg import spsolve
 
@@ -348,7 +349,7 @@ def test_two_discount_qp_close_to_exact(name: str) -> None:
     diff = np.abs(td.node_qp[a] - ex.node_qp[b])[both]
     # the two-discount values approach the satisfaction probability as gamma_B -> 1
     assert diff.max() <= 0.02
-    assert td_res.satisfaction == pytest.approx(max_sat, abs=0.02)
+    assert td_res.graph_satisfaction == pytest.approx(max_sat, abs=0.02)
     sat, _ = judge(P, td)
     assert abs(sat - max_sat) <= 1e-3
 
@@ -361,7 +362,7 @@ def test_literal_a_safe_loops_in_value_preserving_state() -> None:
     executed policy never visits the goal. Ours (tolerance + progress) satisfies surely."""
     P, max_sat, best = reference("stay-go")
     lit = learn(P, rng=np.random.default_rng(0), literal_paper_rules=True)
-    assert lit.satisfaction == 1.0  # what the literal rules believe
+    assert lit.graph_satisfaction == 1.0  # what the literal rules believe
     sat_lit, _ = judge(P, lit.policy)
     assert sat_lit == 0.0
     ours = learn(P, rng=np.random.default_rng(0))
@@ -379,8 +380,8 @@ def test_literal_vp_one_on_accepting_states_is_unsound() -> None:
     assert P.is_accepting(P.initial_state)
     lit = learn(P, rng=np.random.default_rng(0), literal_paper_rules=True)
     ours = learn(P, rng=np.random.default_rng(0))
-    assert lit.satisfaction == 1.0
-    assert ours.satisfaction == 0.0
+    assert lit.graph_satisfaction == 1.0
+    assert ours.graph_satisfaction == 0.0
     sat, _ = judge(P, ours.policy)
     assert sat == 0.0
 
@@ -399,7 +400,7 @@ def test_same_seed_same_result() -> None:
     P, _, _ = reference("grid-safe")
     a = learn(P, mode="sample-based", samples=50, precision=1e-4, rng=np.random.default_rng(5))
     b = learn(P, mode="sample-based", samples=50, precision=1e-4, rng=np.random.default_rng(5))
-    assert a.value == b.value and a.records == b.records and a.iterations == b.iterations
+    assert (a.graph_value, a.records, a.iterations) == (b.graph_value, b.records, b.iterations)
     np.testing.assert_array_equal(a.policy.alphas, b.policy.alphas)
 
 
@@ -473,7 +474,7 @@ def test_trivial_constraint_matches_pomdp_value(tiger: POMDP) -> None:
     the sample-based learner's own Q_r (no q dependence) agrees on a finite-belief model."""
     P = product(tiger, translate("true"))
     res = learn(P, rng=np.random.default_rng(0), max_seconds=20, precision=1e-3)
-    assert res.value == pytest.approx(19.372, abs=2e-3)
+    assert res.graph_value == pytest.approx(19.372, abs=2e-3)
     assert res.policy.unconstrained
     P2 = product(perfect_tiger(), translate("true"))
     E = enumerate_product(P2)
@@ -495,15 +496,9 @@ FORMULAS = ["G F (P(goal) > 0.5)", "F G (P(goal) > 0.5)", "G (P(goal) < 0.5)",
 def random_models(draw: st.DrawFn) -> tuple[POMDP, str]:
     S = draw(st.integers(2, 4))
     A = draw(st.integers(1, 3))
-    T = np.zeros((A, S, S))
-    for a in range(A):
-        for s in range(S):
-            succ = draw(st.lists(st.integers(0, S - 1), min_size=1, max_size=2, unique=True))
-            w = draw(st.lists(st.integers(1, 3), min_size=len(succ), max_size=len(succ)))
-            T[a, s, succ] = np.array(w, float) / sum(w)
-    R = np.array(draw(st.lists(st.integers(1, 5), min_size=A * S, max_size=A * S)),
-                 float).reshape(A, S)
-    goal = draw(st.lists(st.integers(0, S - 1), min_size=1, max_size=S - 1, unique=True))
+    T = transitions(draw, S, A)
+    R = rewards(draw, S, A, 1, 5)
+    goal = region(draw, S)
     p0 = np.zeros(S)
     p0[0] = 1.0
     m = POMDP.create(S, A, S, T, np.eye(S), R, 0.9, p0, regions={"goal": goal}, name="random")
@@ -523,4 +518,4 @@ def test_random_fully_observable_models(case: tuple[POMDP, str]) -> None:
     sat, rew = judge(P, res.policy)
     assert abs(sat - vp[0]) <= 1e-3
     assert best - 0.01 * abs(best) <= rew <= best + 1e-6 * abs(best)
-    assert res.satisfaction == pytest.approx(vp[0], abs=1e-6)
+    assert res.graph_satisfaction == pytest.approx(vp[0], abs=1e-6)

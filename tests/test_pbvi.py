@@ -88,7 +88,9 @@ ANCHORS = [
 @pytest.mark.parametrize(("name", "lower", "upper"), ANCHORS, ids=[a[0] for a in ANCHORS])
 def test_classic_models_against_sarsop(name, lower, upper):
     m = read_pomdp(shared_path("models", "cassandra_paynt", name), renormalize=True)
-    r = solve_unconstrained(m, max_seconds=2, rng=np.random.default_rng(0))
+    # a trial budget, not seconds, so that the figure does not depend on the machine's load
+    # (20 to 40 trials reach these values; time to value is in benchmarks/unconstrained.py)
+    r = solve_unconstrained(m, max_seconds=600, max_iterations=80, rng=np.random.default_rng(0))
     assert r.lower >= lower * (1 - 5e-3) if lower > 0 else r.lower >= lower * (1 + 5e-3)
     # soundness against the oracle: our lower bound cannot exceed SARSOP's upper bound, and
     # our upper bound cannot be below SARSOP's lower bound
@@ -98,7 +100,8 @@ def test_classic_models_against_sarsop(name, lower, upper):
 
 
 def test_rocksample_4_4_against_sarsop():
-    r = solve_unconstrained(rocksample(4, 4), max_seconds=2, rng=np.random.default_rng(0))
+    r = solve_unconstrained(rocksample(4, 4), max_seconds=600, max_iterations=80,
+                            rng=np.random.default_rng(0))
     assert r.lower >= 17.9245 * (1 - 5e-3)
     assert r.lower <= 17.9245 + 1e-3 <= r.upper + 2e-3
 

@@ -121,4 +121,4 @@ def test_sample_based_learner_never_reads_the_belief_transition_law(
     monkeypatch.setattr(product_module.Product, "successors", forbidden)
     res = learn(P, mode="sample-based", samples=50, precision=1e-4,
                 rng=np.random.default_rng(0))
-    assert res.satisfaction == pytest.approx(1.0) and res.records > 0
+    assert res.graph_satisfaction == pytest.approx(1.0) and res.records > 0

@@ -139,7 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default optimal: P(the belief sequence satisfies F))")
     g = p.add_argument_group("exact analysis")
     g.add_argument("--tolerance", type=float, default=1e-12,
-                   help="beliefs closer than this (max norm) are merged (default 1e-12)")
+                   help="beliefs equal up to this relative tolerance on the same support are "
+                   "merged (default 1e-12)")
     g.add_argument("--max-nodes", type=int, default=200_000, help="node budget (default 200000)")
     g.add_argument("--max-depth", type=int, default=None, help="depth budget (default none)")
     g.add_argument("--max-seconds", type=float, default=None, help="time budget (default none)")
@@ -192,16 +193,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the policy file (.json, with an .npz beside it)")
     p.add_argument("--sarsop", type=Path, default=None,
                    help="also write a SARSOP .policy file (formula true only)")
+    g = p.add_argument_group(
+        "verification of the returned policy",
+        "the satisfaction printed is the returned policy's, as the verifiers show it: sound "
+        "bounds by exact analysis, an estimate by Monte Carlo; the learner's own graph "
+        "optimum is printed under its own name")
+    g.add_argument("--verify-seconds", type=float, default=None, metavar="SECONDS",
+                   help="time for verifying the policy (default: half the budget, 5 to 60 s)")
+    g.add_argument("--verify-runs", type=int, default=1000, metavar="N",
+                   help="Monte Carlo runs for the satisfaction and reward estimates "
+                   "(default 1000; 0: exact bounds only)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar or log lines")
     _common(p)
     p.set_defaults(run=_cmd_solve)
 
-    p = sub.add_parser("run", help="run a saved policy on a model and print the trajectory")
+    p = sub.add_parser(
+        "run", help="run a saved policy on a model and print the trajectory",
+        description="Run a policy on the simulator, tracking the belief b and the LDBA state q, "
+        "and print one row per step and one per epsilon-move (* marks accepting q). A policy "
+        "from 'iltl solve' plays its own epsilon-moves; other policies take an epsilon-move "
+        "as soon as one is enabled (the rule 'first').",
+    )
     _model_arg(p)
     p.add_argument("--policy", required=True, metavar="P",
-                   help="a policy from 'iltl solve' (.json), a SARSOP .policy file, or "
-                   "action:NAME")
+                   help="a policy from 'iltl solve' (.json), a SARSOP .policy file, a "
+                   "finite-state controller (.json), or action:NAME")
     p.add_argument("--formula", default=None, metavar="F",
                    help="the constraint to track (default: the one saved with the policy)")
     _ap_args(p)
@@ -617,6 +634,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         raise IltlError(f"--budget must be positive, got {args.budget}")
     if args.max_iterations is not None and args.max_iterations < 1:
         raise IltlError(f"--max-iterations must be positive, got {args.max_iterations}")
+    if args.verify_seconds is not None and args.verify_seconds <= 0:
+        raise IltlError(f"--verify-seconds must be positive, got {args.verify_seconds}")
+    if args.verify_runs < 0 or args.verify_runs == 1:
+        raise IltlError(f"--verify-runs must be 0 or at least 2, got {args.verify_runs}")
     model = load_model(args.model, args.renormalize)
     prod = _product(args, model)
     if args.sarsop is not None:
@@ -630,31 +651,48 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     kw: dict[str, Any] = {}
     if args.max_iterations is not None:
         kw["max_iterations"] = args.max_iterations
+    learn_rng, verify_rng = np.random.default_rng(args.seed).spawn(2)
     res = learn(prod, mode=args.mode, qp=args.qp,
                 filter_model="estimated" if args.estimate_model else "given",
-                max_seconds=args.budget, rng=np.random.default_rng(args.seed),
-                progress=not quiet, **kw)
+                max_seconds=args.budget, rng=learn_rng, progress=not quiet, **kw)
     saved, _ = res.policy.save(args.output)  # adds .json when the name lacks it
     if args.sarsop is not None:
         from toolkit.policy import write_sarsop_policy
 
         write_sarsop_policy(res.policy.to_alpha_policy(), args.sarsop, model.name)
+    report = _verify_learned(args, prod, res, verify_rng, quiet)
     if args.json:
-        print(json.dumps({
+        out = {
             "model": model.name, "formula": args.formula, "mode": res.mode, "qp": res.qp,
-            "filter_model": res.filter_model, "value": res.value,
-            "satisfaction": res.satisfaction, "iterations": res.iterations,
-            "alpha_vectors": res.alpha_vectors, "records": res.records, "beliefs": res.nodes,
-            "residual": res.residual, "converged": res.converged,
+            "filter_model": res.filter_model, **report.to_dict(),
+            "iterations": res.iterations, "alpha_vectors": res.alpha_vectors,
+            "records": res.records, "beliefs": res.nodes, "merged_beliefs": res.merged_beliefs,
+            "residual": res.residual, "converged_on_graph": res.converged,
             "seconds": round(res.seconds, 4), "seed": args.seed, "policy": str(saved),
             "notes": list(res.notes),
-        }))
+        }
+        print(json.dumps(out))
     else:
         print(res.summary())
         for note in res.notes:
             print(f"  note: {note}")
+        print(report)
         print(f"wrote {saved} and {saved.with_suffix('.npz').name}")
     return 0
+
+
+def _verify_learned(args: argparse.Namespace, prod: Any, res: Any, rng: Any,
+                    quiet: bool) -> Any:
+    """The returned policy's figures, as the verifiers show them (``iltl solve``)."""
+    from verification.report import verify_policy
+
+    secs = args.verify_seconds
+    if secs is None:
+        secs = min(60.0, max(5.0, 0.5 * args.budget))
+    if not quiet:
+        print(f"verifying the returned policy (up to {secs:g} s) ...", file=sys.stderr)
+    return verify_policy(prod, res.policy, rng=rng, max_seconds=secs, runs=args.verify_runs,
+                         reward_runs=min(args.verify_runs, 500), learned=res)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -662,7 +700,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from toolkit import belief
     from toolkit.errors import IltlError
-    from toolkit.policy import as_controller
     from toolkit.simulate import Simulator
 
     if args.steps < 0:
@@ -673,22 +710,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
         formula = _saved_formula(args.policy)
     args.formula = formula
     prod = _product(args, model)
-    ctrl = as_controller(load_policy(args.policy, prod), prod, epsilon="first")
+    ctrl = _run_controller(load_policy(args.policy, prod), prod)
     rng = np.random.default_rng(args.seed)
     sim = Simulator(model)
     s = int(sim.initial_states(1, rng)[0])
     b, q, m = model.p0.copy(), prod.initial_state, ctrl.memory0
     rows: list[dict[str, Any]] = []
-    total, t, steps = 0.0, 0, 0
-    while steps < args.steps:
+    total, t, jumps = 0.0, 0, 0
+    while t < args.steps:
         a = ctrl.act(b, q, m)
         if prod.is_epsilon(a):
-            q2 = prod.epsilon_actions[a - model.n_actions][1]
+            # an epsilon-move: its own row, at the time of the step it precedes
+            jumps += 1
+            if jumps > prod.ldba.n_states:  # epsilon-edges go from Q_I to Q_A: no cycles
+                raise IltlError(f"the policy keeps choosing epsilon-moves at step {t}")
+            q = prod.epsilon_actions[a - model.n_actions][1]
+            m = ctrl.next_memory(m, a, -1)
             rows.append({"t": t, "action": prod.action_name(a), "observation": None,
-                         "reward": 0.0, "ldba_state": q2, "accepting": bool(prod.is_accepting(q2)),
+                         "reward": 0.0, "ldba_state": q, "accepting": bool(prod.is_accepting(q)),
                          "state": model.states[s]})
-            q, m = q2, ctrl.next_memory(m, a, -1)
             continue
+        jumps = 0
         out = sim.step(s, a, rng)
         o, r = int(out.observation[0]), float(out.reward[0])
         q = int(prod.automaton_step(q, b[None, :])[0]) if q >= 0 else q
@@ -700,7 +742,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
                      "reward": r, "ldba_state": q, "accepting": bool(prod.is_accepting(q)),
                      "state": model.states[s]})
         t += 1
-        steps += 1
     if args.json:
         print(json.dumps({"model": model.name, "formula": formula, "seed": args.seed,
                           "steps": rows, "discounted_return": total}))
@@ -710,19 +751,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         mark = "*" if row["accepting"] else " "
         print(f"{row['t']:>3}  {row['action']:<14} {str(row['observation'] or '-'):<14} "
               f"{row['reward']:>8.3g}  {row['ldba_state']:>3}{mark} {row['state']}")
-    print(f"discounted return {total:.6g} over {args.steps} steps (* = accepting LDBA state)")
+    print(f"discounted return {total:.6g} over {args.steps} steps (* = accepting LDBA state, "
+          "eps = an epsilon-move of the LDBA)")
     return 0
 
 
+def _run_controller(policy: Any, prod: Any) -> Any:
+    """The controller ``iltl run`` executes, playing its epsilon-moves as product actions so
+    that the trace can show them: a learned policy's own (``controller(epsilon="policy")``,
+    the run of the LDBA it tracks), otherwise the rule "first"."""
+    import inspect
+
+    from toolkit.policy import as_controller
+
+    make = getattr(policy, "controller", None)
+    if callable(make) and "epsilon" in inspect.signature(make).parameters:
+        return make(prod, epsilon="policy")
+    return as_controller(policy, prod, epsilon="first")
+
+
 def _saved_formula(spec: str) -> str:
+    """The formula a policy file was learned for: ``ldba.formula`` of a file written by
+    :meth:`toolkit.learned.LearnedPolicy.save`; ``true`` for other policies."""
     path = Path(spec)
     if path.suffix.lower() == ".json" and path.exists():
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return "true"
-        if isinstance(data, dict) and isinstance(data.get("formula"), str):
-            return str(data["formula"])
+        if isinstance(data, dict):
+            ldba = data.get("ldba")
+            if isinstance(ldba, dict) and isinstance(ldba.get("formula"), str):
+                return str(ldba["formula"])
+            if isinstance(data.get("formula"), str):
+                return str(data["formula"])
     return "true"
 
 

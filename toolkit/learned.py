@@ -36,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Hashable
 from functools import cached_property
 from pathlib import Path
@@ -59,6 +60,18 @@ KEY_DECIMALS = 9
 MERGE_DECIMALS = 2
 #: Q_r values within this relative distance are ties (broken toward the attractor action).
 TIE = 1e-9
+#: ``Q_p`` deficits up to this are rounding noise of the solve and cost nothing of the loss
+#: budget (at this size a run would need 10^6 such steps to lose 1e-6).
+NOISE = 1e-12
+#: The loss budget of a run is spent in this many units with exact ``Q_p`` (the executed
+#: policy's memory holds the units left, so a finite belief graph stays finite) ...
+LOSS_UNITS = 8
+#: ... and in this many with two-discount ``Q_p``, whose values differ among near-equivalent
+#: actions by amounts of 1e-5 to 1e-4 a step on coarse graphs (a budget of ``tau`` would be
+#: gone within ten steps there, leaving only the argmax of an approximate value).
+TWO_DISCOUNT_UNITS = 100
+#: The two-discount budget per run, in multiples of ``tau``.
+TWO_DISCOUNT_BUDGET = 10.0
 
 
 def belief_key(b: np.ndarray, q: int, decimals: int = KEY_DECIMALS) -> tuple[int, bytes]:
@@ -158,6 +171,20 @@ class LearnedPolicy:
     tie: float = 0.0
     merge_decimals: int = KEY_DECIMALS
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
+    loss_budget: float | None = None
+
+    @property
+    def budget_total(self) -> float:
+        """The ``Q_p`` a run of the executed policy may give up in all (default: ``tau`` for
+        exact ``Q_p``, ``TWO_DISCOUNT_BUDGET * tau`` for two-discount values)."""
+        if self.loss_budget is not None:
+            return float(self.loss_budget)
+        return self.tau * (TWO_DISCOUNT_BUDGET if self.qp == "two-discount" else 1.0)
+
+    @property
+    def budget_units(self) -> int:
+        """How many units the budget is spent in (see :meth:`controller`)."""
+        return TWO_DISCOUNT_UNITS if self.qp == "two-discount" else LOSS_UNITS
 
     def __post_init__(self) -> None:
         S = self.product.model.n_states
@@ -198,13 +225,20 @@ class LearnedPolicy:
         from scipy.spatial import cKDTree
 
         out: dict[tuple[int, int], tuple[np.ndarray, Any]] = {}
-        for q in np.unique(self.node_q):
-            same = self.node_q == q
+        for q in np.unique(self.node_q[self._expanded]):
+            same = (self.node_q == q) & self._expanded
             out[(int(q), -1)] = (np.flatnonzero(same), None)
             for lab in np.unique(self._node_letters[same]):
                 out[(int(q), int(lab))] = (np.flatnonzero(same & (self._node_letters == lab)),
                                            None)
         return {k: (v[0], cKDTree(self.node_beliefs[v[0]])) for k, v in out.items()}
+
+    @cached_property
+    def _expanded(self) -> np.ndarray:
+        """Recorded nodes with values (the learner expanded them); the others are frontier
+        beliefs, valued like their nearest expanded neighbour."""
+        return np.asarray(~np.isnan(self.node_qp).all(axis=1), dtype=bool) if \
+            self.node_qp.size else np.zeros(self.node_qp.shape[0], dtype=bool)
 
     @cached_property
     def _node_letters(self) -> np.ndarray:
@@ -229,8 +263,8 @@ class LearnedPolicy:
         return out
 
     def _nearest(self, b: np.ndarray, q: int, letter: int) -> int | None:
-        """The nearest recorded belief (Euclidean) with the same ``q``, preferring the same
-        label."""
+        """The nearest expanded recorded belief (Euclidean) with the same ``q``, preferring the
+        same label."""
         grp = self._groups.get((q, letter)) or self._groups.get((q, -1))
         if grp is None:
             return None
@@ -253,7 +287,7 @@ class LearnedPolicy:
         if letter is None:
             letter = int(self.product.letters(b[None, :])[0])
         node = self.node_of(b, q, letter)
-        if node is not None:
+        if node is not None and self._expanded[node]:
             return self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
         qr = self._vector_values(b, q, letter)
         near = self._nearest(b, q, letter)
@@ -263,26 +297,54 @@ class LearnedPolicy:
         qr = np.where(np.isfinite(qr), qr, self.node_qr[near])
         return qr, self.node_qp[near], int(self.node_attractor[near])
 
-    def safe_actions(self, qp: np.ndarray, q: int) -> np.ndarray:
-        """``A_safe`` as a mask over product actions (never empty among the enabled ones)."""
+    def loss_units(self, qp: np.ndarray) -> np.ndarray:
+        """What each product action costs of the loss budget: its deficit ``max Q_p - Q_p(a)``
+        in units of ``budget_total / budget_units`` (rounded up), 0 for deficits up to
+        :data:`NOISE` (rounding noise of the ``Q_p`` solve); ``inf`` where ``Q_p`` is unknown
+        or the deficit exceeds ``tau`` (the per-step tolerance of ``A_safe``)."""
+        known = ~np.isnan(qp)
+        if not known.any():
+            return np.zeros(qp.shape[0])
+        deficit = np.where(known, float(np.max(qp[known])) - np.nan_to_num(qp, nan=0.0),
+                           np.inf)
+        free = deficit <= NOISE
+        total = self.budget_total
+        if self.tau <= 0 or total <= 0:
+            return np.where(free, 0.0, np.inf)
+        units = np.ceil((deficit - NOISE) / (total / self.budget_units))
+        return np.where(free, 0.0, np.where(deficit <= self.tau, units, np.inf))
+
+    def safe_actions(self, qp: np.ndarray, q: int, budget: int = 0) -> np.ndarray:
+        """``A_safe`` as a mask over product actions (never empty among the enabled ones): the
+        actions whose ``Q_p`` deficit is rounding noise, or costs at most ``budget`` units of
+        the run's loss budget (see :meth:`controller`)."""
         enabled = np.zeros(qp.shape[0], dtype=bool)
         enabled[list(self.product.enabled_actions(q))] = True
         known = enabled & ~np.isnan(qp)
         if not known.any():
             return enabled
-        best = float(np.max(qp[known]))
         if self.literal_paper_rules:
             safe = known & (qp >= 1.0 - 1e-12)
         else:
-            safe = known & (qp >= best - self.tau)
+            safe = known & (self.loss_units(np.where(known, qp, np.nan)) <= budget)
         return safe if safe.any() else known
 
-    def choose(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
-               letter: int | None = None) -> int:
-        """The product action index at ``(b, q)`` (see :meth:`act`); ``letter`` is ``L(b)`` when
-        the caller knows it."""
+    def decide(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
+               letter: int | None = None, budget: int = 0) -> tuple[int, int]:
+        """The product action at ``(b, q)`` and the loss-budget units it uses, with ``budget``
+        units left (see :meth:`act`); ``letter`` is ``L(b)`` when the caller knows it."""
         qr, qp, attractor = self.values(b, q, letter)
-        safe = self.safe_actions(qp, q)
+        a = self._lexicographic(qr, qp, attractor, q, steps_since_accepting, budget)
+        if self.literal_paper_rules or self.unconstrained:
+            return a, 0
+        enabled = np.zeros(qp.shape[0], dtype=bool)
+        enabled[list(self.product.enabled_actions(q))] = True
+        cost = self.loss_units(np.where(enabled, qp, np.nan))[a]
+        return a, int(min(budget, cost)) if np.isfinite(cost) else budget
+
+    def _lexicographic(self, qr: np.ndarray, qp: np.ndarray, attractor: int, q: int,
+                       steps_since_accepting: int, budget: int) -> int:
+        safe = self.safe_actions(qp, q, budget)
         use_progress = not self.literal_paper_rules and not self.unconstrained
         if use_progress and attractor >= 0 and steps_since_accepting >= self.patience:
             return attractor
@@ -295,6 +357,13 @@ class LearnedPolicy:
         if use_progress and attractor in top:
             return attractor  # ties go to the action that makes progress
         return int(top[0])
+
+    def choose(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
+               letter: int | None = None, budget: int | None = None) -> int:
+        """The product action index at ``(b, q)`` (see :meth:`act`); ``budget``: loss-budget
+        units left (default: all)."""
+        left = self.budget_units if budget is None else budget
+        return self.decide(b, q, steps_since_accepting, letter, left)[0]
 
     def act(self, b: np.ndarray, q: int, steps_since_accepting: int = 0) -> int | EpsilonMove:
         """A model action index, or an :class:`~toolkit.product.EpsilonMove`, at ``(b, q)``.
@@ -316,11 +385,20 @@ class LearnedPolicy:
 
     def controller(self, product: Product | None = None, *, patience: int | None = None,
                    filter_model: POMDP | None = None, epsilon: str = "verifier") -> Controller:
-        """The executed policy (with progress) as a :class:`~toolkit.policy.Controller`.
+        """The executed policy (with progress and the loss budget) as a
+        :class:`~toolkit.policy.Controller`.
 
-        Memory is ``(steps since an accepting automaton state, tracked q, tracked belief)``; the
-        tracked pair follows the Bayes filter of ``filter_model`` (default: the product's model)
-        so that the controller knows its own automaton state and progress counter.
+        Memory is ``(steps since an accepting automaton state, tracked q, tracked belief,
+        loss-budget units left)``; the tracked pair follows the Bayes filter of ``filter_model``
+        (default: the product's model) so that the controller knows its own automaton state and
+        progress counter.
+
+        The loss budget: ``A_safe`` admits actions whose ``Q_p`` deficit exceeds rounding noise
+        (:data:`NOISE`), up to ``tau``, only while the run has budget left, and each such
+        choice spends its deficit (in units of ``budget_total / budget_units``, rounded up). A
+        run therefore gives up at most ``budget_total`` of ``Q_p`` in all (plus :data:`NOISE`
+        per step), however long it is: small per-step losses cannot compound (a risk of
+        ``1e-7`` a step played forever would lose everything).
 
         ``epsilon`` says who resolves the epsilon-moves:
 
@@ -341,120 +419,19 @@ class LearnedPolicy:
         if product is not None:
             self.check(product)
         k = self.patience if patience is None else int(patience)
-        filt = filter_model or prod.model
-        A = prod.n_model_actions
-        progress = not self.literal_paper_rules and not self.unconstrained
-        T = [np.asarray(t.toarray() if hasattr(t, "toarray") else t, dtype=float)
-             for t in filt.T]
-        Z = np.asarray(filt.Z, dtype=float)
-
-        def bkey(b: np.ndarray) -> bytes:
-            return (np.round(np.asarray(b, float), KEY_DECIMALS) + 0.0).tobytes()
-
         pol = dataclasses.replace(self, patience=k) if k != self.patience else self
-        # the choice depends on (b, q) and on whether the counter reached the patience only;
-        # the tracked (q, b) update does not depend on the counter: both are memoised
-        chosen: dict[tuple[Any, ...], int] = {}
-        moved: dict[tuple[Any, ...], tuple[int, bytes]] = {}
-        resolved: dict[tuple[Any, ...], tuple[int, int, int]] = {}
-
-        accepting = frozenset(int(x) for x in prod.ldba.accepting)
-        letters: dict[bytes, int] = {}
-
-        def letter_of(b: np.ndarray, bb: bytes) -> int:
-            lab = letters.get(bb)
-            if lab is None:
-                lab = letters[bb] = int(prod.letters(np.asarray(b, dtype=float)[None, :])[0])
-            return lab
-
-        n_letters = 1 << prod.ldba.n_aps
-        table = (np.array([prod.ldba.step_batch(np.full(n_letters, q), np.arange(n_letters))
-                           for q in range(prod.ldba.n_states)], dtype=np.int64)
-                 if prod.ldba.n_aps <= 12 else None)
-
-        def delta(q: int, b: np.ndarray, bb: bytes) -> int:
-            if q == SINK:
-                return SINK
-            if table is not None:
-                return int(table[q, letter_of(b, bb)])
-            return int(prod.automaton_step(q, b[None, :])[0])
-
-        def counter(q: int, c: int) -> int:
-            return 0 if not progress or q in accepting else c
-
-        def choice(b: np.ndarray, bb: bytes, q: int, c: int) -> int:
-            key = (q, bb, c >= k)
-            a = chosen.get(key)
-            if a is None:
-                a = chosen[key] = pol.choose(b, q, c, letter_of(b, bb))
-            return a
-
-        def resolve(m: Hashable) -> tuple[int, int, int]:
-            """(model action, own q after the policy's epsilon-moves, counter) at memory m."""
-            c, q, bb = cast(tuple[int, int, bytes], m)
-            key = (q, bb, c >= k)
-            out = resolved.get(key)
-            if out is None:
-                b = np.frombuffer(bb, dtype=np.float64)
-                reset = counter(q, 1) == 0
-                a = choice(b, bb, q, 0 if reset else c)
-                for _ in range(prod.ldba.n_states + 1):  # epsilon-edges: no cycles
-                    if a < A:
-                        break
-                    q = prod.epsilon_actions[a - A][1]
-                    reset = reset or counter(q, 1) == 0
-                    a = choice(b, bb, q, 0 if reset else c)
-                else:
-                    raise PolicyError("the policy keeps choosing epsilon-moves")
-                out = resolved[key] = (a, q, int(reset))
-            return out[0], out[1], 0 if out[2] else c
-
-        def step(q: int, bb: bytes, a: int, o: int) -> tuple[int, bytes]:
-            key = (q, bb, a, o)
-            out = moved.get(key)
-            if out is None:
-                b = np.frombuffer(bb, dtype=np.float64)
-                q2 = delta(q, b, bb)
-                un = (b @ T[a]) * Z[a][:, o]
-                tot = float(un.sum())
-                b2 = un / tot if tot > 0 else b  # an impossible observation keeps the belief
-                out = moved[key] = (q2, bkey(b2))
-            return out
-
-        def advance(c: int, q: int, bb: bytes, a: int, o: int) -> Hashable:
-            q2, bb2 = step(q, bb, a, o)
-            c2 = 0 if q2 in accepting else min(int(c) + 1, k)
-            return (c2, q2, bb2)
-
-        m0 = (0, int(prod.initial_state), bkey(prod.initial_belief))
-        if epsilon == "verifier" and progress:
-            def act_v(b: np.ndarray, q: int, m: Hashable) -> int:
-                return resolve(m)[0]  # the verifier's q is not the policy's: use the own one
-
-            def nxt_v(m: Hashable, a: int, o: int) -> Hashable:
-                if o < 0:
-                    return m  # the verifier's own epsilon-moves do not touch the memory
-                _, q, c = resolve(m)
-                return advance(c, q, cast(tuple[int, int, bytes], m)[2], a, o)
-
-            return Controller(prod, m0, act_v, nxt_v, True, None,
-                              f"learned policy (patience {k}, epsilon-moves by the verifier)")
-
-        def act(b: np.ndarray, q: int, m: Hashable) -> int:
-            c = counter(q, int(m[0])) if progress else 0  # type: ignore[index]
-            return choice(b, bkey(b), q, c)
-
-        def nxt(m: Hashable, a: int, o: int) -> Hashable:
-            c, q, bb = cast(tuple[int, int, bytes], m)
-            if a >= A:
-                q2 = prod.epsilon_actions[a - A][1]
-                c2 = 0 if bool(prod.is_accepting(q2)) else min(int(c) + 1, k)
-                return (c2, q2, bb)
-            return advance(c, q, bb, a, o)
-
-        if progress:
-            return Controller(prod, m0, act, nxt, False, None, f"learned policy (patience {k})")
-        return Controller(prod, None, act, None, False, None, "learned policy")
+        run = _Execution(pol, prod, filter_model or prod.model, k)
+        m0 = (0, int(prod.initial_state), run.key(prod.initial_belief), pol.budget_units)
+        if not run.progress:
+            return Controller(prod, None, run.act_memoryless, None, False, None,
+                              "learned policy")
+        if epsilon == "verifier":
+            return Controller(prod, m0, run.act_verifier, run.next_verifier, True, None,
+                              f"learned policy (patience {k}, loss budget "
+                              f"{self.budget_total:g}, "
+                              "epsilon-moves by the verifier)")
+        return Controller(prod, m0, run.act_policy, run.next_policy, False, None,
+                          f"learned policy (patience {k}, loss budget {self.budget_total:g})")
 
     def tracker(self, filter_model: POMDP | None = None) -> TrackingController:
         """A controller that tracks ``(b, q)`` from observations (for running in an environment)."""
@@ -495,6 +472,7 @@ class LearnedPolicy:
             "ldba": ldba_fingerprint(self.product),
             "qp": self.qp,
             "tau": self.tau,
+            "loss_budget": self.budget_total,
             "patience": self.patience,
             "unconstrained": self.unconstrained,
             "literal_paper_rules": self.literal_paper_rules,
@@ -523,10 +501,137 @@ class LearnedPolicy:
         atomic_write_text(p, json.dumps(meta, indent=1, allow_nan=True) + "\n")
         return p, npz
 
+_Memory = tuple[int, int, bytes, int]  # (steps since accepting, q, rounded belief, budget left)
+
+
+class _Execution:
+    """The executed :class:`LearnedPolicy` as memory transitions: the tracked ``(b, q)`` by the
+    Bayes filter of ``filter_model``, the progress counter and the loss budget. Choices depend
+    on ``(q, b, counter >= patience, budget)`` and filter steps on ``(q, b, a, o)`` only, so
+    both are memoised."""
+
+    def __init__(self, policy: LearnedPolicy, product: Product, filter_model: POMDP,
+                 patience: int) -> None:
+        self.policy = policy
+        self.product = product
+        self.filter = filter_model
+        self.k = patience
+        self.A = product.n_model_actions
+        self.progress = not policy.literal_paper_rules and not policy.unconstrained
+        self.accepting = frozenset(int(x) for x in product.ldba.accepting)
+        n_letters = 1 << product.ldba.n_aps
+        self.table = (np.array([product.ldba.step_batch(np.full(n_letters, q),
+                                                        np.arange(n_letters))
+                                for q in range(product.ldba.n_states)], dtype=np.int64)
+                      if product.ldba.n_aps <= 12 else None)
+        self.letters: dict[bytes, int] = {}
+        self.chosen: dict[tuple[Any, ...], tuple[int, int]] = {}
+        self.moved: dict[tuple[Any, ...], tuple[int, bytes]] = {}
+        self.resolved: dict[tuple[Any, ...], tuple[int, int, bool, int]] = {}
+
+    @staticmethod
+    def key(b: np.ndarray) -> bytes:
+        return (np.round(np.asarray(b, float), KEY_DECIMALS) + 0.0).tobytes()
+
+    def letter(self, b: np.ndarray, bb: bytes) -> int:
+        lab = self.letters.get(bb)
+        if lab is None:
+            lab = self.letters[bb] = int(self.product.letters(np.asarray(b, float)[None, :])[0])
+        return lab
+
+    def choice(self, b: np.ndarray, bb: bytes, q: int, c: int, budget: int) -> tuple[int, int]:
+        key = (q, bb, c >= self.k, budget)
+        out = self.chosen.get(key)
+        if out is None:
+            out = self.chosen[key] = self.policy.decide(b, q, c, self.letter(b, bb), budget)
+        return out
+
+    def resolve(self, m: Hashable) -> tuple[int, int, int, int]:
+        """``(model action, own q after the policy's epsilon-moves, counter, budget left)``."""
+        c, q, bb, budget = cast(_Memory, m)
+        key = (q, bb, c >= self.k, budget)
+        out = self.resolved.get(key)
+        if out is None:
+            b = np.frombuffer(bb, dtype=np.float64)
+            reset = q in self.accepting
+            left = budget
+            a, used = self.choice(b, bb, q, 0 if reset else c, left)
+            for _ in range(self.product.ldba.n_states + 1):  # epsilon-edges: no cycles
+                left -= used
+                if a < self.A:
+                    break
+                q = self.product.epsilon_actions[a - self.A][1]
+                reset = reset or q in self.accepting
+                a, used = self.choice(b, bb, q, 0 if reset else c, left)
+            else:
+                raise PolicyError("the policy keeps choosing epsilon-moves")
+            out = self.resolved[key] = (a, q, reset, left)
+        return out[0], out[1], 0 if out[2] else c, out[3]
+
+    def cost(self, b: np.ndarray, bb: bytes, q: int, a: int, budget: int) -> int:
+        """The loss-budget units that product action ``a`` uses at ``(b, q)``."""
+        if not self.progress:
+            return 0
+        _, qp, _ = self.policy.values(b, q, self.letter(b, bb))
+        enabled = np.zeros(qp.shape[0], dtype=bool)
+        enabled[list(self.product.enabled_actions(q))] = True
+        units = float(self.policy.loss_units(np.where(enabled, qp, np.nan))[a])
+        return int(min(budget, units)) if math.isfinite(units) else budget
+
+    def step(self, q: int, bb: bytes, a: int, o: int) -> tuple[int, bytes]:
+        key = (q, bb, a, o)
+        out = self.moved.get(key)
+        if out is None:
+            b = np.frombuffer(bb, dtype=np.float64)
+            if q == SINK:
+                q2 = SINK
+            elif self.table is not None:
+                q2 = int(self.table[q, self.letter(b, bb)])
+            else:
+                q2 = int(self.product.automaton_step(q, b[None, :])[0])
+            un = np.asarray(b @ self.filter.T[a]).ravel() * self.filter.Z[a][:, o]
+            tot = float(un.sum())
+            b2 = un / tot if tot > 0 else b  # an impossible observation keeps the belief
+            out = self.moved[key] = (q2, self.key(b2))
+        return out
+
+    def advance(self, c: int, q: int, bb: bytes, a: int, o: int, budget: int) -> _Memory:
+        q2, bb2 = self.step(q, bb, a, o)
+        c2 = 0 if q2 in self.accepting else min(int(c) + 1, self.k)
+        return (c2, q2, bb2, budget)
+
+    def act_verifier(self, b: np.ndarray, q: int, m: Hashable) -> int:
+        return self.resolve(m)[0]  # the verifier's q is not the policy's: use the own one
+
+    def next_verifier(self, m: Hashable, a: int, o: int) -> Hashable:
+        if o < 0:
+            return m  # the verifier's own epsilon-moves do not touch the memory
+        _, q, c, left = self.resolve(m)
+        return self.advance(c, q, cast(_Memory, m)[2], a, o, left)
+
+    def act_policy(self, b: np.ndarray, q: int, m: Hashable) -> int:
+        c, _, _, budget = cast(_Memory, m)
+        c = 0 if q in self.accepting else int(c)
+        return self.choice(b, self.key(b), q, c, budget)[0]
+
+    def next_policy(self, m: Hashable, a: int, o: int) -> Hashable:
+        c, q, bb, budget = cast(_Memory, m)
+        b = np.frombuffer(bb, dtype=np.float64)
+        left = budget - self.cost(b, bb, q, a, budget)
+        if a >= self.A:
+            q2 = self.product.epsilon_actions[a - self.A][1]
+            c2 = 0 if q2 in self.accepting else min(int(c) + 1, self.k)
+            return (c2, q2, bb, left)
+        return self.advance(c, q, bb, a, o, left)
+
+    def act_memoryless(self, b: np.ndarray, q: int, m: Hashable) -> int:
+        return self.choice(b, self.key(b), q, 0, self.policy.budget_units)[0]
+
 
 @dataclasses.dataclass(eq=False)
 class TrackingController:
-    """Runs a :class:`LearnedPolicy` from observations: tracks ``(b, q)`` and the progress counter.
+    """Runs a :class:`LearnedPolicy` from observations: tracks ``(b, q)``, the progress counter
+    and the loss budget (``budget``: units left, see :meth:`LearnedPolicy.controller`).
 
     ``act()`` returns the next *model* action (epsilon-moves chosen by the policy are applied to
     ``q`` on the spot, since they take no time); ``observe(o)`` updates the belief with the Bayes
@@ -539,6 +644,7 @@ class TrackingController:
     belief: np.ndarray = dataclasses.field(init=False)
     q: int = dataclasses.field(init=False)
     steps_since_accepting: int = dataclasses.field(init=False)
+    budget: int = dataclasses.field(init=False)
     last_action: int | None = dataclasses.field(init=False, default=None)
 
     def __post_init__(self) -> None:
@@ -549,6 +655,7 @@ class TrackingController:
         self.belief = np.asarray(self.filter_model.p0, dtype=float).copy()
         self.q = int(prod.initial_state)
         self.steps_since_accepting = 0
+        self.budget = self.policy.budget_units
         self.last_action = None
 
     def act(self) -> int:
@@ -557,7 +664,9 @@ class TrackingController:
         for _ in range(prod.ldba.n_states + 1):  # epsilon-edges go Q_I -> Q_A: no cycles
             if prod.is_accepting(self.q):
                 self.steps_since_accepting = 0
-            a = self.policy.choose(self.belief, self.q, self.steps_since_accepting)
+            a, used = self.policy.decide(self.belief, self.q, self.steps_since_accepting,
+                                         budget=self.budget)
+            self.budget -= used
             if a < A:
                 self.last_action = a
                 return a
@@ -666,6 +775,7 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         patience=int(meta["patience"]), unconstrained=bool(meta["unconstrained"]),
         literal_paper_rules=bool(meta.get("literal_paper_rules", False)),
         tie=float(meta.get("tie", 0.0)),
+        loss_budget=float(meta["loss_budget"]) if "loss_budget" in meta else None,
         merge_decimals=int(meta.get("merge_decimals", KEY_DECIMALS)),
         info=dict(meta.get("info", {})),
     )

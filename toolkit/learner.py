@@ -17,7 +17,9 @@ It learns, on the product belief MDP of a POMDP and the LDBA of an iLTL formula,
   ``mode="model-based"``, by the exact-expectation backup (the ``n -> infinity`` limit:
   point-based value iteration on the recorded beliefs);
 * the lexicographic policy (section 6): ``A_safe(b, q) = {a : Q_p >= max Q_p - tau}`` (never
-  empty), ``Q_r``-greedy among ``A_safe``, and the progress mechanism of section 3 (after
+  empty) in the learner's graph; the executed policy admits a deficit above rounding noise
+  only while its run has loss budget left (at most ``tau`` in all, so that small losses cannot
+  compound), ``Q_r``-greedy among ``A_safe``, and the progress mechanism of section 3 (after
   ``patience`` steps without an accepting automaton state, the attractor action of the ``Q_p``
   analysis until one is visited); see :mod:`toolkit.learned`.
 
@@ -97,16 +99,22 @@ Progress = Callable[[dict[str, Any]], None] | bool | None
 class LearnResult:
     """What :func:`learn` returns.
 
-    ``value`` and ``satisfaction`` are the learner's own estimates of ``V_r`` and ``V_p`` at
-    ``(p0, q0)`` (the verifier, not these numbers, judges the policy). ``records`` is ``|Xi|``
-    (recorded transitions, counting repeats), ``nodes`` the distinct recorded product beliefs,
+    ``graph_value`` and ``graph_satisfaction`` are the learner's own **estimates** of ``V_r``
+    and ``V_p`` at ``(p0, q0)``: optima of its sampled belief graph (two-discount surrogates
+    while ``qp`` is ``"two-discount"``), not figures of the returned policy. The policy is
+    judged by the verifier (:func:`verification.report.verify_policy`, which ``iltl solve``
+    runs): its satisfaction can be far below ``graph_satisfaction`` where the graph merges
+    beliefs (``merged_beliefs``) or was cut short. ``records`` is ``|Xi|`` (recorded
+    transitions, counting repeats), ``nodes`` the distinct recorded product beliefs,
     ``alpha_vectors`` the vectors kept after pruning, ``filter_model`` ``"given"`` or
-    ``"estimated"``.
+    ``"estimated"``. ``converged`` says that the iteration converged *on the learner's graph*.
+    ``merged_beliefs`` counts successor beliefs that were merged into a recorded node with a
+    different belief (``merge_distance``: the largest max-norm difference).
     """
 
     policy: LearnedPolicy
-    value: float
-    satisfaction: float
+    graph_value: float
+    graph_satisfaction: float
     iterations: int
     alpha_vectors: int
     records: int
@@ -119,12 +127,15 @@ class LearnResult:
     filter_model: str
     notes: tuple[str, ...] = ()
     history: tuple[dict[str, Any], ...] = ()
+    merged_beliefs: int = 0
+    merge_distance: float = 0.0
 
     def summary(self) -> str:
-        return (f"{self.mode} learner ({self.qp} Q_p, {self.filter_model} filter): value "
-                f"{self.value:.6g}, satisfaction {self.satisfaction:.6g}, {self.iterations} "
-                f"iterations, {self.nodes} beliefs, |Xi| = {self.records}, {self.alpha_vectors} "
-                f"alpha vectors, residual {self.residual:.3g}, {self.seconds:.2f} s"
+        return (f"{self.mode} learner ({self.qp} Q_p, {self.filter_model} filter): estimates on "
+                f"its belief graph: value {self.graph_value:.6g}, satisfaction "
+                f"{self.graph_satisfaction:.6g}; {self.iterations} iterations, {self.nodes} "
+                f"beliefs, |Xi| = {self.records}, {self.alpha_vectors} alpha vectors, residual "
+                f"{self.residual:.3g}, {self.seconds:.2f} s"
                 + ("" if self.converged else " (not converged)"))
 
 
@@ -151,6 +162,8 @@ class _Graph:
         self.succ: list[dict[tuple[int, int], list[float]]] = []
         self.records = 0
         self.version = 0  # bumped on any change of nodes, pairs or counts
+        self.merged = 0  # beliefs merged into a node whose belief differs
+        self.merge_distance = 0.0
 
     def add(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """Node ids of product beliefs ``(B[k], Q[k])``, new nodes for new keys
@@ -173,6 +186,11 @@ class _Graph:
                 self.index[key] = i
                 self.n += 1
                 self.version += 1
+            else:
+                d = float(np.max(np.abs(self.B[i] - b))) if b.size else 0.0
+                if d > 1e-12:  # rounding noise aside, a different belief shares this node
+                    self.merged += 1
+                    self.merge_distance = max(self.merge_distance, d)
             ids[k] = i
         return ids
 
@@ -668,10 +686,13 @@ def learn(
     two-discount while the sampled graph is open, exact once it is closed under the policy).
     ``filter_model``: ``"given"`` or ``"estimated"`` (Dirichlet ``prior``, ``estimate_samples``
     draws per pair).
-    ``tau`` is the ``A_safe`` tolerance (default ``1e-6`` for exact ``Q_p``, ``1e-3`` for
-    two-discount values, whose spread among value-preserving actions is of order
-    ``1 - gamma_b`` times the delay). ``patience`` (default: steps after which the discount
-    factor is below ``1e-4``) is the progress switch. ``prune``: ``"pointwise"`` (witnesses:
+    ``tau`` is the ``A_safe`` tolerance and the executed policy's loss budget per run (default
+    ``1e-6`` for exact ``Q_p``, ``1e-3`` for two-discount values, whose spread among
+    value-preserving actions is of order ``1 - gamma_b`` times the delay): a run spends its
+    choices' ``Q_p`` deficits from it and then keeps to deficits of rounding size
+    (:meth:`toolkit.learned.LearnedPolicy.controller`). ``patience`` (default: steps after
+    which the discount factor is below ``1e-4``) is the progress switch. ``prune``:
+    ``"pointwise"`` (witnesses:
     the recorded beliefs, rem:1/rem:2) or ``"lp"`` (exact LP dominance), within each
     ``(q, a, label)`` group. ``progress``: ``True`` for a progress bar and log lines on
     stderr, or a function called with each log record (a dict); log records go to the
@@ -870,11 +891,19 @@ def learn(
     emit(rec)
     emit(None)
     value = _root_value(L, qr_pair)
+    if g.merged:
+        notes.append(f"{g.merged} successor beliefs were merged into recorded beliefs up to "
+                     f"{g.merge_distance:.3g} away (max norm; rounding to {g.decimals} "
+                     "decimals): the graph approximates the belief MDP, its figures are "
+                     "estimates; verify the policy")
+    unit = "two-discount value" if L.qp == "two-discount" else "probability"
+    notes.append(f"loss budget: a run of the policy gives up at most {policy.budget_total:g} "
+                 f"of Q_p ({unit}) by its choices within A_safe (tau = {L.tau:g} a step)")
     return LearnResult(
         policy, value, float(L.vp[0]) if L.vp.size else 0.0, it, int(policy.alphas.shape[0]),
         int(g.records), int(g.n), float(residual), time.perf_counter() - t0, converged, mode,
         "literal" if literal_paper_rules else L.qp, L.sampler.filter_kind, tuple(notes),
-        tuple(history),
+        tuple(history), int(g.merged), float(g.merge_distance),
     )
 
 
