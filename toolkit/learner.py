@@ -355,25 +355,24 @@ def _mdp_values(model: Any, tol: float = 1e-9) -> np.ndarray:
 
 
 class _Learner:
-    def __init__(self, product: Product, *, mode: str, qp: str, filter_model: str, samples: int,
-                 tau: float, epsilon: float, gamma_p: float, gamma_b: float, patience: int,
-                 literal: bool, rng: np.random.Generator, prior: float,
-                 estimate_samples: int, merge_decimals: int) -> None:
+    def __init__(self, product: Product, cfg: LearnerConfig, qp: str,
+                 rng: np.random.Generator) -> None:
+        assert cfg.patience is not None and cfg.merge_decimals is not None
         self.product = product
-        self.mode = mode
+        self.mode = cfg.mode
         self.qp = qp
-        self.samples = samples
-        self.tau = tau
-        self.epsilon = epsilon
-        self.gamma_p = gamma_p
-        self.gamma_b = gamma_b
-        self.patience = patience
-        self.literal = literal
+        self.samples = cfg.samples
+        self.tau = cfg.tau_of(qp)
+        self.epsilon = cfg.epsilon
+        self.gamma_p = cfg.gamma
+        self.gamma_b = cfg.gamma_b
+        self.patience = cfg.patience
+        self.literal = cfg.literal_paper_rules
         self.rng = rng
-        self.sampler = ProductSampler(product, filter_model=filter_model, rng=rng, prior=prior,
-                                      samples_per_pair=estimate_samples)
+        self.sampler = ProductSampler(product, filter_model=cfg.filter_model, rng=rng,
+                                      prior=cfg.prior, samples_per_pair=cfg.estimate_samples)
         self.f = self.sampler.filter
-        self.g = _Graph(product, merge_decimals)
+        self.g = _Graph(product, cfg.merge_decimals)
         self.A = product.n_model_actions
         self.nA = product.n_actions
         self.gamma = float(self.f.discount)
@@ -649,35 +648,77 @@ class _Learner:
         return frontier[np.lexsort((frontier, -occ[frontier]))]
 
 
-def learn(
-    product: Product,
-    *,
-    mode: str = "model-based",
-    qp: str = "auto",
-    filter_model: str = "given",
-    samples: int = 100,
-    tau: float | None = None,
-    epsilon: float = 0.1,
-    batch: int = 8,
-    max_iterations: int = 10_000,
-    max_seconds: float = 60.0,
-    max_nodes: int | None = None,
-    precision: float = 1e-6,
-    sweeps: int = 50,
-    stable_iterations: int = 3,
-    min_iterations: int = 1,
-    prune: str = "pointwise",
-    gamma: float = 0.99999,
-    gamma_b: float = 0.99,
-    patience: int | None = None,
-    literal_paper_rules: bool = False,
-    prior: float = 1e-3,
-    estimate_samples: int = 200,
-    merge_decimals: int | None = None,
-    rng: np.random.Generator,
-    progress: Progress = None,
-    log_every: int = 50,
-) -> LearnResult:
+@dataclasses.dataclass(frozen=True)
+class LearnerConfig:
+    """The learner's options (see :func:`learn` for each); ``None`` means the default that
+    depends on the mode, the ``Q_p`` method or the budget."""
+
+    mode: str = "model-based"
+    qp: str = "auto"
+    filter_model: str = "given"
+    samples: int = 100
+    tau: float | None = None
+    epsilon: float = 0.1
+    batch: int = 8
+    max_iterations: int = 10_000
+    max_seconds: float = 60.0
+    max_nodes: int | None = None
+    precision: float = 1e-6
+    sweeps: int = 50
+    stable_iterations: int = 3
+    min_iterations: int = 1
+    prune: str = "pointwise"
+    gamma: float = 0.99999
+    gamma_b: float = 0.99
+    patience: int | None = None
+    literal_paper_rules: bool = False
+    prior: float = 1e-3
+    estimate_samples: int = 200
+    merge_decimals: int | None = None
+    log_every: int = 50
+
+    def tau_of(self, method: str) -> float:
+        """``A_safe``'s tolerance for a ``Q_p`` method."""
+        return self.tau if self.tau is not None else (1e-6 if method == "exact" else 1e-3)
+
+    def resolved(self, discount: float) -> LearnerConfig:
+        """The configuration checked, with every default filled in (``ModelError`` names the
+        first bad option)."""
+        c = self
+        for ok, msg in (
+            (c.mode in ("model-based", "sample-based"),
+             f"mode = {c.mode!r}: use 'model-based' or 'sample-based'"),
+            (c.qp in ("auto", "exact", "two-discount"),
+             f"qp = {c.qp!r}: use 'auto', 'exact' or 'two-discount'"),
+            (c.prune in ("pointwise", "lp"), f"prune = {c.prune!r}: use 'pointwise' or 'lp'"),
+            (0.0 <= c.epsilon <= 1.0, f"epsilon = {c.epsilon!r}: must lie in [0, 1]"),
+            (c.merge_decimals is None or 0 <= c.merge_decimals <= 15,
+             f"merge_decimals = {c.merge_decimals!r}: use 0..15"),
+            (c.samples >= 1, f"samples = {c.samples!r}: must be positive"),
+            (0 < c.gamma_b < 1 and 0 < c.gamma < 1,
+             "gamma and gamma_b must lie strictly between 0 and 1"),
+            (0 < discount < 1,
+             f"the learner needs a discount in (0, 1), the model has {discount}"),
+            (c.tau is None or c.tau >= 0, f"tau = {c.tau!r}: must be non-negative"),
+            (c.max_nodes is None or c.max_nodes >= 1,
+             f"max_nodes = {c.max_nodes!r}: must be positive"),
+        ):
+            if not ok:
+                raise ModelError(msg)
+        # the sample-based vector (n_o / n) / P(o | b, a) * g_{a,o} is exact at its own belief
+        # only; evaluated at another belief of a merged node it can grow without bound
+        merge = c.merge_decimals if c.merge_decimals is not None else (
+            MERGE_DECIMALS if c.mode == "model-based" else KEY_DECIMALS)
+        # about what the backups can sweep in the time budget
+        nodes = c.max_nodes if c.max_nodes is not None else int(
+            min(200_000, max(2_000, 800 * c.max_seconds)))
+        patience = c.patience if c.patience is not None else int(
+            min(100_000, math.ceil(math.log(1e-4) / math.log(discount))))
+        return dataclasses.replace(c, merge_decimals=merge, max_nodes=nodes, patience=patience)
+
+
+def learn(product: Product, config: LearnerConfig | None = None, *,
+          rng: np.random.Generator, progress: Progress = None, **options: Any) -> LearnResult:
     """Learn a lexicographic policy for ``product`` (Algorithm 1; module docstring).
 
     ``mode``: ``"model-based"`` (exact-expectation backups with the given model) or
@@ -686,10 +727,12 @@ def learn(
     two-discount while the sampled graph is open, exact once it is closed under the policy).
     ``filter_model``: ``"given"`` or ``"estimated"`` (Dirichlet ``prior``, ``estimate_samples``
     draws per pair).
-    ``tau`` is the ``A_safe`` tolerance and the executed policy's loss budget per run (default
+    The options are the fields of :class:`LearnerConfig`, given as ``config`` or as keywords
+    (keywords override the config). ``tau`` is the ``A_safe`` tolerance a step (default
     ``1e-6`` for exact ``Q_p``, ``1e-3`` for two-discount values, whose spread among
-    value-preserving actions is of order ``1 - gamma_b`` times the delay): a run spends its
-    choices' ``Q_p`` deficits from it and then keeps to deficits of rounding size
+    value-preserving actions is of order ``1 - gamma_b`` times the delay); the executed
+    policy's loss budget per run is ``tau`` (exact) or ``10 * tau`` (two-discount): a run
+    spends its choices' ``Q_p`` deficits from it and then keeps to deficits of rounding size
     (:meth:`toolkit.learned.LearnedPolicy.controller`). ``patience`` (default: steps after
     which the discount factor is below ``1e-4``) is the progress switch. ``prune``:
     ``"pointwise"`` (witnesses:
@@ -710,187 +753,194 @@ def learn(
     t0 = time.perf_counter()
     if not isinstance(product, Product):
         raise ModelError(f"learn needs a toolkit.product.Product, got {type(product).__name__}")
-    if mode not in ("model-based", "sample-based"):
-        raise ModelError(f"mode = {mode!r}: use 'model-based' or 'sample-based'")
-    if qp not in ("auto", "exact", "two-discount"):
-        raise ModelError(f"qp = {qp!r}: use 'auto', 'exact' or 'two-discount'")
-    if prune not in ("pointwise", "lp"):
-        raise ModelError(f"prune = {prune!r}: use 'pointwise' or 'lp'")
-    if not 0.0 <= epsilon <= 1.0:
-        raise ModelError(f"epsilon = {epsilon!r}: must lie in [0, 1]")
-    if merge_decimals is None:
-        # the sample-based vector (n_o / n) / P(o | b, a) * g_{a,o} is exact at its own belief
-        # only; evaluated at another belief of a merged node it can grow without bound
-        merge_decimals = MERGE_DECIMALS if mode == "model-based" else KEY_DECIMALS
-    if not 0 <= merge_decimals <= 15:
-        raise ModelError(f"merge_decimals = {merge_decimals!r}: use 0..15")
-    if samples < 1:
-        raise ModelError(f"samples = {samples!r}: must be positive")
-    if not (0 < gamma_b < 1 and 0 < gamma < 1):
-        raise ModelError("gamma and gamma_b must lie strictly between 0 and 1")
+    try:
+        cfg = dataclasses.replace(config or LearnerConfig(), **options)
+    except TypeError as e:
+        raise ModelError(f"learn: {e}") from None
     if not isinstance(rng, np.random.Generator):
         raise ModelError("learn needs rng = numpy.random.Generator (e.g. default_rng(seed))")
-    model = product.model
-    disc = float(model.discount)
-    if not 0 < disc < 1:
-        raise ModelError(f"the learner needs a discount in (0, 1), the model has {disc}")
-    if tau is not None and tau < 0:
-        raise ModelError(f"tau = {tau!r}: must be non-negative")
-
-    def tau_of(method: str) -> float:
-        return tau if tau is not None else (1e-6 if method == "exact" else 1e-3)
-
-    auto = qp == "auto"
+    cfg = cfg.resolved(float(product.model.discount))
+    emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
+    if is_trivial(product) and cfg.mode == "model-based" and cfg.filter_model == "given" \
+            and not cfg.literal_paper_rules:
+        return _unconstrained(product, cfg, rng, progress, emit, t0)
+    auto = cfg.qp == "auto"
     # "auto": two-discount values while the sampled graph is open (they need no closed loops),
     # exact analysis once nothing unexpanded is reachable under the policy
-    qp = "two-discount" if auto else qp
-    if max_nodes is None:  # about what the backups can sweep in the time budget
-        max_nodes = int(min(200_000, max(2_000, 800 * max_seconds)))
-    if max_nodes < 1:
-        raise ModelError(f"max_nodes = {max_nodes!r}: must be positive")
-    if patience is None:
-        patience = int(min(100_000, math.ceil(math.log(1e-4) / math.log(disc))))
-    notes: list[str] = []
-    emit = _emitter(progress, max_iterations, max_seconds)
-
-    if is_trivial(product) and mode == "model-based" and filter_model == "given" \
-            and not literal_paper_rules:
-        from toolkit import pbvi
-
-        res = pbvi.solve_unconstrained(
-            model, max_seconds=max_seconds, precision=max(precision, 1e-9), rng=rng,
-            progress=(lambda msg: emit({"message": msg})) if progress else None,
-            prune=cast(Literal["pointwise", "lp"], prune),
-        )
-        pol = LearnedPolicy.from_alpha_policy(res.policy, product,
-                                              info={"mode": mode, "solver": "pbvi"})
-        notes.append("trivial constraint: delegated to toolkit.pbvi.solve_unconstrained")
-        return LearnResult(pol, float(res.lower), 1.0, int(res.iterations),
-                           int(res.policy.alphas.shape[0]), 0, int(res.witnesses.shape[0]),
-                           float(res.upper - res.lower), time.perf_counter() - t0,
-                           bool(res.converged), mode, "none", "given", tuple(notes))
-
-    L = _Learner(product, mode=mode, qp=qp, filter_model=filter_model, samples=samples,
-                 tau=tau_of(qp), epsilon=epsilon, gamma_p=gamma, gamma_b=gamma_b, patience=patience,
-                 literal=literal_paper_rules, rng=rng, prior=prior,
-                 estimate_samples=estimate_samples, merge_decimals=merge_decimals)
+    L = _Learner(product, cfg, "two-discount" if auto else cfg.qp, rng)
     # a value iteration stopped at residual `precision` is within precision/(1 - gamma) of its
     # fixed point: differences below that are ties (broken toward progress)
-    L.tie = 2.0 * precision / (1.0 - disc)
-    g = L.g
-    g.add(np.asarray(L.f.p0, dtype=float)[None, :], np.array([product.initial_state]))
-
+    L.tie = 2.0 * cfg.precision / (1.0 - float(product.model.discount))
+    L.g.add(np.asarray(L.f.p0, dtype=float)[None, :], np.array([product.initial_state]))
     L.expand_nodes(np.array([0]))
-    current = 0
-    history: list[dict[str, Any]] = []
-    stable = 0
-    last_sig: tuple[Any, ...] | None = None
-    residual = float("inf")
-    converged = False
-    explored = False
-    it = 0
-    while it < max_iterations:
-        it += 1
-        L.update_qp()
-        # while the graph still grows, a few sweeps (warm-started) steer the exploration; once
-        # nothing new is reachable, the values are swept to the precision
-        for _ in range(sweeps if explored else min(sweeps, _EXPLORE_SWEEPS)):
-            residual = L.sweep()
-            if residual < precision:
-                break
-        qr_pair = L.qr_values()
-        act, _ = L.greedy(qr_pair)
-        sig = (g.n, g.n_pairs, L.safe[: g.n].tobytes(), L.attractor.tobytes())
-        stable = stable + 1 if sig == last_sig else 0
-        last_sig = sig
-        frontier = L.reachable_frontier(act)
-        explored = frontier.size == 0
-        elapsed = time.perf_counter() - t0
-        if it % max(1, log_every) == 0 or it == 1:
-            rec = _record(L, it, residual, elapsed, qr_pair)
-            history.append(rec)
-            emit(rec)
-        if (explored and residual < precision and stable >= stable_iterations
-                and it >= min_iterations):
-            if auto and L.qp == "two-discount":
-                L.qp, L.tau = "exact", tau_of("exact")  # the graph is closed: exact Q_p
-                stable, last_sig = 0, None
-                continue
-            converged = True
-            break
-        if elapsed > 0.8 * max_seconds:  # the rest of the budget is for the final values
-            notes.append(f"stopped after max_seconds = {max_seconds}")
-            break
-        # -- lines 9-16 of Algorithm 1 for a batch of product beliefs --
-        if g.n >= max_nodes and not explored:
-            # nothing more can be recorded, and what is reachable is not all recorded: the rest
-            # of the budget goes to the final values
-            notes.append(f"stopped recording new beliefs at max_nodes = {max_nodes}")
-            break
+    run = _Run(L, cfg, auto, emit, t0)
+    run.iterate()
+    return run.finish()
+
+
+def _unconstrained(product: Product, cfg: LearnerConfig, rng: np.random.Generator,
+                   progress: Progress, emit: Callable[[dict[str, Any] | None], None],
+                   t0: float) -> LearnResult:
+    """Formula ``true``: ordinary POMDP values, from :func:`toolkit.pbvi.solve_unconstrained`."""
+    from toolkit import pbvi
+
+    res = pbvi.solve_unconstrained(
+        product.model, max_seconds=cfg.max_seconds, precision=max(cfg.precision, 1e-9), rng=rng,
+        progress=(lambda msg: emit({"message": msg})) if progress else None,
+        prune=cast(Literal["pointwise", "lp"], cfg.prune),
+    )
+    pol = LearnedPolicy.from_alpha_policy(res.policy, product,
+                                          info={"mode": cfg.mode, "solver": "pbvi"})
+    notes = ("trivial constraint: delegated to toolkit.pbvi.solve_unconstrained",)
+    return LearnResult(pol, float(res.lower), 1.0, int(res.iterations),
+                       int(res.policy.alphas.shape[0]), 0, int(res.witnesses.shape[0]),
+                       float(res.upper - res.lower), time.perf_counter() - t0,
+                       bool(res.converged), cfg.mode, "none", "given", notes)
+
+
+class _Run:
+    """One run of Algorithm 1 on a :class:`_Learner`: :meth:`iterate` (lines 9-16 until
+    convergence or a budget), then :meth:`finish` (final values and the policy)."""
+
+    def __init__(self, L: _Learner, cfg: LearnerConfig, auto: bool,
+                 emit: Callable[[dict[str, Any] | None], None], t0: float) -> None:
+        self.L, self.cfg, self.auto, self.emit, self.t0 = L, cfg, auto, emit, t0
+        self.notes: list[str] = []
+        self.history: list[dict[str, Any]] = []
+        self.residual = float("inf")
+        self.converged = False
+        self.it = 0
+        self.current = 0
+
+    def iterate(self) -> None:
+        L, cfg, g = self.L, self.cfg, self.L.g
+        stable, last_sig, explored = 0, None, False
+        while self.it < cfg.max_iterations:
+            self.it += 1
+            L.update_qp()
+            # while the graph still grows, a few sweeps (warm-started) steer the exploration;
+            # once nothing new is reachable, the values are swept to the precision
+            for _ in range(cfg.sweeps if explored else min(cfg.sweeps, _EXPLORE_SWEEPS)):
+                self.residual = L.sweep()
+                if self.residual < cfg.precision:
+                    break
+            qr_pair = L.qr_values()
+            act, _ = L.greedy(qr_pair)
+            sig = (g.n, g.n_pairs, L.safe[: g.n].tobytes(), L.attractor.tobytes())
+            stable = stable + 1 if sig == last_sig else 0
+            last_sig = sig
+            frontier = L.reachable_frontier(act)
+            explored = frontier.size == 0
+            elapsed = time.perf_counter() - self.t0
+            if self.it % max(1, cfg.log_every) == 0 or self.it == 1:
+                rec = _record(L, self.it, self.residual, elapsed, qr_pair)
+                self.history.append(rec)
+                self.emit(rec)
+            if (explored and self.residual < cfg.precision and stable >= cfg.stable_iterations
+                    and self.it >= cfg.min_iterations):
+                if self.auto and L.qp == "two-discount":
+                    L.qp, L.tau = "exact", cfg.tau_of("exact")  # the graph is closed: exact Q_p
+                    stable, last_sig = 0, None
+                    continue
+                self.converged = True
+                return
+            if elapsed > 0.8 * cfg.max_seconds:  # the rest of the budget is for the final values
+                self.notes.append(f"stopped after max_seconds = {cfg.max_seconds}")
+                return
+            assert cfg.max_nodes is not None
+            if g.n >= cfg.max_nodes and not explored:
+                # nothing more can be recorded, and what is reachable is not all recorded: the
+                # rest of the budget goes to the final values
+                self.notes.append(f"stopped recording new beliefs at max_nodes = {cfg.max_nodes}")
+                return
+            self.visit(act, frontier)
+        self.notes.append(f"stopped after max_iterations = {cfg.max_iterations}")
+
+    def visit(self, act: np.ndarray, frontier: np.ndarray) -> None:
+        """Lines 9-16 of Algorithm 1 for a batch of product beliefs: the reachable frontier
+        (most likely first: the trajectories, in expectation), the trajectory's current belief
+        and restarts; epsilon-greedy actions; samples; the trajectory moves on."""
+        L, cfg, g = self.L, self.cfg, self.L.g
+        assert cfg.max_nodes is not None
         n_old = g.n  # `act` holds the lexicographic actions of these nodes
-        # the reachable frontier, most likely first: Algorithm 1's trajectories, in expectation
-        L.expand_nodes(frontier[:max(batch, _EXPAND)])
-        if g.n < max_nodes:
-            L.expand_nodes(np.array([current]))
-        visit = np.concatenate([[current], L.rng.integers(0, n_old, size=max(0, batch - 1))])
+        L.expand_nodes(frontier[:max(cfg.batch, _EXPAND)])
+        if g.n < cfg.max_nodes:
+            L.expand_nodes(np.array([self.current]))
+        visit = np.concatenate([[self.current],
+                                L.rng.integers(0, n_old, size=max(0, cfg.batch - 1))])
         visit = visit[[g.expanded(int(i)) for i in visit]]
         if visit.size == 0:
-            current = 0
-            continue
+            self.current = 0
+            return
         chosen = np.empty(visit.size, dtype=np.int64)
         for k, i in enumerate(visit):
-            enabled = product.enabled_actions(int(g.q[i]))
-            if L.rng.random() < epsilon or act[i] < 0:
+            enabled = L.product.enabled_actions(int(g.q[i]))
+            if L.rng.random() < cfg.epsilon or act[i] < 0:
                 chosen[k] = enabled[int(L.rng.integers(len(enabled)))]
             else:
                 chosen[k] = act[i]
-        if mode == "sample-based":
+        if cfg.mode == "sample-based":
             L.sample_pairs(visit, chosen)
         else:
             g.records += visit.size  # Xi grows by the visited transitions; T^ is exact
         # the trajectory moves on by one of the recorded successors of its pair
-        p = int(g.pair_of[visit[0], chosen[0]]) if visit[0] == current else -1
+        p = int(g.pair_of[visit[0], chosen[0]]) if visit[0] == self.current else -1
         if p >= 0 and g.succ[p]:
             succ = list(g.succ[p].items())
             w = np.array([v[0] for _, v in succ])
-            current = int(succ[int(L.rng.choice(len(succ), p=w / w.sum()))][0][0])
+            self.current = int(succ[int(L.rng.choice(len(succ), p=w / w.sum()))][0][0])
         else:
-            current = 0
-        if current != 0 and L.rng.random() < 1.0 / max(10, patience):
-            current = 0  # occasional restart at (p0, q0)
-    else:
-        notes.append(f"stopped after max_iterations = {max_iterations}")
+            self.current = 0
+        assert cfg.patience is not None
+        if self.current != 0 and L.rng.random() < 1.0 / max(10, cfg.patience):
+            self.current = 0  # occasional restart at (p0, q0)
 
-    if auto and not converged and L.qp == "exact":
-        L.qp, L.tau = "two-discount", tau_of("two-discount")  # open graph: no closed loops
-    # final values: unexpanded beliefs count as worst cases (no satisfaction, lowest reward)
-    L.exploring = False
-    L.optimistic = False
-    L.qr_values()
-    L.vec[:] = L.lb  # forget the optimism: the final values rise from the pessimistic bound
-    if not converged:
-        # cut short: the frontier is everywhere; value unexpanded beliefs like the nearest
-        # expanded one (as the policy does for unrecorded beliefs) rather than as dead ends
-        L.compute_proxy()
-        L.use_proxy = True
-        notes.append("not converged: unexpanded beliefs were valued like their nearest expanded "
-                     "belief (an approximation; verify the policy)")
-    deadline = t0 + max(max_seconds, time.perf_counter() - t0 + 0.5)
-    L.update_qp()  # the graph is fixed from here on, and Q_p with it
-    for _ in range(100 * sweeps):
-        residual = L.sweep()
-        if residual < precision or time.perf_counter() > deadline:
-            break
-    L.update_qp()
-    qr_pair = L.qr_values()
-    policy = _make_policy(L, qr_pair, prune, patience, L.tau,
-                          {"mode": mode, "filter_model": L.sampler.filter_kind,
-                           "samples": samples, "epsilon": epsilon})
-    rec = _record(L, it, residual, time.perf_counter() - t0, qr_pair)
-    history.append(rec)
-    emit(rec)
-    emit(None)
-    value = _root_value(L, qr_pair)
+    def finish(self) -> LearnResult:
+        """Final values (unexpanded beliefs count as worst cases, or like their nearest
+        expanded belief after a run cut short), the policy and the result."""
+        L, cfg, g = self.L, self.cfg, self.L.g
+        if self.auto and not self.converged and L.qp == "exact":
+            L.qp, L.tau = "two-discount", cfg.tau_of("two-discount")  # open graph: no loops
+        L.exploring = False
+        L.optimistic = False
+        L.qr_values()
+        L.vec[:] = L.lb  # forget the optimism: the final values rise from the pessimistic bound
+        if not self.converged:
+            # cut short: the frontier is everywhere; value unexpanded beliefs like the nearest
+            # expanded one (as the policy does for unrecorded beliefs), not as dead ends
+            L.compute_proxy()
+            L.use_proxy = True
+            self.notes.append("not converged: unexpanded beliefs were valued like their "
+                              "nearest expanded belief (an approximation; verify the policy)")
+        deadline = self.t0 + max(cfg.max_seconds, time.perf_counter() - self.t0 + 0.5)
+        L.update_qp()  # the graph is fixed from here on, and Q_p with it
+        for _ in range(100 * cfg.sweeps):
+            self.residual = L.sweep()
+            if self.residual < cfg.precision or time.perf_counter() > deadline:
+                break
+        L.update_qp()
+        qr_pair = L.qr_values()
+        assert cfg.patience is not None
+        policy = _make_policy(L, qr_pair, cfg.prune, cfg.patience, L.tau,
+                              {"mode": cfg.mode, "filter_model": L.sampler.filter_kind,
+                               "samples": cfg.samples, "epsilon": cfg.epsilon})
+        rec = _record(L, self.it, self.residual, time.perf_counter() - self.t0, qr_pair)
+        self.history.append(rec)
+        self.emit(rec)
+        self.emit(None)
+        self.notes.extend(_approximation_notes(L, policy))
+        return LearnResult(
+            policy, _root_value(L, qr_pair), float(L.vp[0]) if L.vp.size else 0.0, self.it,
+            int(policy.alphas.shape[0]), int(g.records), int(g.n), float(self.residual),
+            time.perf_counter() - self.t0, self.converged, cfg.mode,
+            "literal" if cfg.literal_paper_rules else L.qp, L.sampler.filter_kind,
+            tuple(self.notes), tuple(self.history), int(g.merged), float(g.merge_distance),
+        )
+
+
+def _approximation_notes(L: _Learner, policy: LearnedPolicy) -> list[str]:
+    g = L.g
+    notes = []
     if g.merged:
         notes.append(f"{g.merged} successor beliefs were merged into recorded beliefs up to "
                      f"{g.merge_distance:.3g} away (max norm; rounding to {g.decimals} "
@@ -899,12 +949,7 @@ def learn(
     unit = "two-discount value" if L.qp == "two-discount" else "probability"
     notes.append(f"loss budget: a run of the policy gives up at most {policy.budget_total:g} "
                  f"of Q_p ({unit}) by its choices within A_safe (tau = {L.tau:g} a step)")
-    return LearnResult(
-        policy, value, float(L.vp[0]) if L.vp.size else 0.0, it, int(policy.alphas.shape[0]),
-        int(g.records), int(g.n), float(residual), time.perf_counter() - t0, converged, mode,
-        "literal" if literal_paper_rules else L.qp, L.sampler.filter_kind, tuple(notes),
-        tuple(history), int(g.merged), float(g.merge_distance),
-    )
+    return notes
 
 
 def _root_value(L: _Learner, qr_pair: np.ndarray) -> float:
@@ -994,4 +1039,4 @@ def _make_policy(L: _Learner, qr_pair: np.ndarray, prune: str, patience: int, ta
     )
 
 
-__all__ = ["LearnResult", "format_record", "learn"]
+__all__ = ["LearnResult", "LearnerConfig", "format_record", "learn"]
