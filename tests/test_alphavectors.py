@@ -90,11 +90,15 @@ def test_backup_is_a_contraction_towards_the_fixed_point():
     alphas = np.full((1, 5), m.R.min() / (1 - m.discount))
     prev = values(alphas, B)
     for _ in range(10):
-        new, _, _ = backup(m, B, alphas)
+        new, _, vals = backup(m, B, alphas)
+        # the new vectors alone (not the max over a growing set, which rises for any backup):
+        # from a lower bound, H V >= V at every belief, and the backup is H V at its belief
+        assert np.all(vals >= prev - 1e-12)
+        np.testing.assert_allclose(vals, np.einsum("ns,ns->n", new, B), atol=1e-12)
+        for i in range(0, B.shape[0], 5):
+            assert vals[i] == pytest.approx(naive_backup(m, B[i], alphas)[0], abs=1e-9)
         alphas = np.vstack([alphas, new])
-        cur = values(alphas, B)
-        assert np.all(cur >= prev - 1e-12)
-        prev = cur
+        prev = values(alphas, B)
 
 
 def test_prune_pointwise_keeps_the_max_at_witnesses():

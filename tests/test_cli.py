@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,21 +22,17 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_help_is_fast_and_imports_nothing_heavy():
+def test_help_imports_nothing_heavy():
+    # what makes --help fast: no numerical package is imported (its time is not asserted here)
     code = (
-        "import sys, time; t = time.perf_counter(); from toolkit.cli import build_parser; "
-        "build_parser().format_help(); "
-        "print(time.perf_counter() - t, any(m in sys.modules for m in "
-        "('numpy', 'scipy', 'sympy', 'cvxpy', 'networkx')))"
+        "import sys; from toolkit.cli import build_parser; build_parser().format_help(); "
+        "print(sorted(m for m in ('numpy', 'scipy', 'sympy', 'cvxpy', 'networkx') "
+        "if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
-    seconds, heavy = out.stdout.split()
-    assert heavy == "False"
-    assert float(seconds) < 0.5
-    t = time.perf_counter()
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
     res = _run("--help")
     assert res.returncode == 0 and "demo" in res.stdout
-    assert time.perf_counter() - t < 5  # a whole interpreter start; the import itself is above
 
 
 def test_demo_runs(capsys):

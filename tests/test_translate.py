@@ -66,21 +66,26 @@ def check_agreement(
 ) -> int:
     auto = translate(phi, construction=construction)
     check_ldba(auto)
+    accepted = 0
     for prefix, loop in words:
         expected = evaluate(phi, letter_sets(prefix, auto.aps), letter_sets(loop, auto.aps))
         got = auto.accepts([ldba_letter(x, auto.aps) for x in prefix],
                            [ldba_letter(x, auto.aps) for x in loop])
         assert got == expected, f"{phi} on {prefix} ({loop})^w: LDBA {got}, evaluator {expected}"
-    return len(words)
+        accepted += bool(got)
+    return accepted
 
 
 def test_twenty_thousand_formula_word_pairs():
     rng = np.random.default_rng(20240613)
-    checked = 0
+    accepted = mixed = 0
     for _ in range(400):
         phi = random_formula(rng, 4)
-        checked += check_agreement(phi, [random_word(rng) for _ in range(50)])
-    assert checked >= 20_000
+        k = check_agreement(phi, [random_word(rng) for _ in range(50)])
+        accepted += k
+        mixed += 0 < k < 50
+    # the pairs are informative: both verdicts are common, and many formulas get both
+    assert 4_000 <= accepted <= 16_000 and mixed >= 100, (accepted, mixed)
 
 
 @pytest.mark.parametrize("construction", ["master", "breakpoint"])
