@@ -171,15 +171,22 @@ class Product:
 
     # -- the automaton step --------------------------------------------------------------------
 
-    def letters(self, beliefs: np.ndarray) -> np.ndarray:
-        """``L(b)`` packed as integer letters (bit ``i`` = ``ldba.aps[i]``) for a batch."""
-        return self.labeler.codes(np.atleast_2d(beliefs)).astype(np.int64)
+    def letters(self, beliefs: np.ndarray, support: np.ndarray | None = None) -> np.ndarray:
+        """``L(b)`` packed as integer letters (bit ``i`` = ``ldba.aps[i]``) for a batch.
 
-    def automaton_step(self, q: Any, beliefs: np.ndarray) -> np.ndarray:
-        """``delta(q, L(b))`` for a batch: ``q`` is one state or one per belief; -1 is the sink."""
+        ``support``, a boolean mask of the beliefs' shape, decides the support propositions
+        (``b[s] > 0``, ``P(S) >= 1``, ...) instead of the values (:mod:`automata.labels`)."""
+        B = np.atleast_2d(beliefs)
+        mask = None if support is None else np.atleast_2d(support)
+        return self.labeler.codes(B, mask).astype(np.int64)
+
+    def automaton_step(self, q: Any, beliefs: np.ndarray,
+                       support: np.ndarray | None = None) -> np.ndarray:
+        """``delta(q, L(b))`` for a batch: ``q`` is one state or one per belief; -1 is the sink.
+        ``support`` as in :meth:`letters`."""
         B = np.atleast_2d(np.asarray(beliefs, dtype=float))
         Q = np.broadcast_to(np.asarray(q, dtype=np.int64), (B.shape[0],))
-        return self.ldba.step_batch(Q, self.letters(B))
+        return self.ldba.step_batch(Q, self.letters(B, support))
 
     # -- successors ----------------------------------------------------------------------------
 

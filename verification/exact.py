@@ -16,25 +16,45 @@ counted once as rejecting sinks and once as accepting sinks, which gives sound l
 bounds on the satisfaction probability (paper, Definition "product"; ``docs/corrections.md``,
 section 3 (b)).
 
-Belief merging (``tolerance``)
-    Two beliefs are the same node only when they have the same support and, on it,
-    ``|b(s) - b'(s)| <= tolerance * max(b(s), b'(s))`` for every state ``s`` (a *relative*
-    tolerance: equal up to rounding noise). A new belief is looked up by a hash of its support
-    and of ``floor(log b(s) / log1p(tolerance))``, then compared with the node found there; a
-    belief within the tolerance that falls into a neighbouring bucket is kept as a separate
-    node, which is always sound. ``tolerance = 0`` merges only bitwise-equal beliefs. An
-    absolute tolerance would be unsound in a way that matters: on Tiger under "always listen"
-    it merges ``(1 - 1e-13, 1e-13)`` with ``(1 - 1e-14, 1e-14)`` and turns a transient random
-    walk into a recurrent one.
+Belief merging (``tolerance``, default ``DEFAULT_TOLERANCE = 1e-15``)
+    Two beliefs are the same node only when they have the same (structural) support, the same
+    label ``L(b)``, and, on the support, ``|b(s) - b'(s)| <= tolerance * max(b(s), b'(s))``
+    for every state ``s`` (a *relative* tolerance: equal up to rounding noise). A merge
+    therefore never changes a label. A new belief is looked up by a hash of its support and
+    of ``floor(log b(s) / log1p(w))`` with buckets ``w = max(tolerance, 1e-12)`` much wider
+    than the tolerance, then compared with the nodes found there; a belief within the
+    tolerance that falls into a neighbouring bucket is kept as a separate node, which is
+    always sound. ``tolerance = 0`` merges only bitwise-equal beliefs. Merges of beliefs that
+    are not bitwise equal are counted (``BeliefGraph.merged_inexact``, with the largest
+    relative difference) and reported in the result's notes: the bounds are those of the
+    merged graph. Merging two different beliefs can still close a loop that the exact belief
+    sequence does not have (a chain converging to a threshold from above, merged before it
+    crosses); with ``1e-15`` this needs a threshold within about ``1e-15 / (1 - rate)`` of
+    the limit, and the note says that a merge happened. An absolute tolerance would be
+    unsound in a way that matters: on Tiger under "always listen" it merges
+    ``(1 - 1e-13, 1e-13)`` with ``(1 - 1e-14, 1e-14)`` and turns a transient random walk into
+    a recurrent one.
 
-Floating point
-    Beliefs are Bayes updates in double precision. Entries that fall below the smallest normal
-    double (about ``2.2e-308``) are set to 0 and the belief renormalised: there floating point
-    has no relative precision left, and keeping them would multiply near-duplicate nodes. On
-    Tiger under "always listen" this makes the belief ``(1, 0)`` absorbing after about 430
-    consistent readings, which is where the float computation ends anyway; the probability of
-    ever coming back from there is below ``1e-300``. The bounds are sound for the explored
-    graph; rounding (about ``1e-16`` per update) is outside that guarantee.
+Supports and floating point
+    Each node's *support* is tracked structurally: the successor of ``b`` under ``(a, o)`` has
+    support ``{s' : T[a](s, s') > 0 for some s in supp(b), Z[a](s', o) > 0}``, whatever the
+    values, so a state whose probability underflows stays in the support (with value 0; the
+    ``beliefs`` of a :class:`BeliefGraph` keep it as an explicit zero). Propositions about the
+    support -- ``b[s] > 0``, ``P(S) > 0``, ``b[s] <= 0``, ``P(S) >= 1``, ``P(S) < 1``,
+    ``entropy(b) > 0``, nonnegative combinations of these (:mod:`automata.labels`) -- are
+    decided from it. Values are Bayes updates in double precision. A batch whose values cannot
+    underflow in an update (the float support is then the structural one) takes the plain
+    update; any other batch takes one that propagates the support structurally and sets values
+    below the smallest normal double (about ``2.2e-308``) to 0 inside the support (kept, they
+    would lose all relative precision and multiply near-duplicate nodes). On Tiger under "always
+    listen" the belief ``(1, 0)`` with support ``{left, right}`` then ends the walk after about
+    430 consistent readings, and ``G (b[tiger-right] > 0)`` has the value 1. Where an
+    observation of positive probability has a float probability of 0 (its only states
+    underflowed), the successor cannot be computed: that node stays unexpanded and counts as
+    frontier (``underflow_frontier``). Propositions about values (``P(S) > 0.9``) are decided
+    from the doubles: rounding (about ``1e-16`` per update) and thresholds within rounding of
+    the beliefs are outside the guarantee (``docs/exact-verification.md`` has measured
+    examples).
 
 Decided nodes
     All product states whose automaton state is the rejecting sink, or an LDBA state from which
@@ -46,6 +66,7 @@ Decided nodes
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -70,6 +91,7 @@ from verification.result import VerificationResult
 
 __all__ = [
     "BeliefGraph",
+    "DEFAULT_TOLERANCE",
     "ExplorationProgress",
     "ACCEPT",
     "GraphBounds",
@@ -154,7 +176,16 @@ class BeliefGraph:
     (product action ``action[k]``, observation ``observation[k]``, -1 after an
     epsilon-action). ``frontier[i]`` marks nodes the budgets left unexpanded, ``accepting[i]``
     nodes whose automaton state is accepting. ``stopped_by`` names the budget that cut the
-    exploration (None when it completed).
+    exploration (None when it completed; ``"underflow"`` when only nodes whose successors
+    floating point cannot compute were left, see the module docstring).
+
+    The pattern of ``beliefs`` is each belief's *structural* support: a state stays in it with
+    value 0 where its probability fell below the smallest normal double (``flushed_nodes``
+    beliefs have such entries). ``merged_inexact`` counts the successors merged into a node
+    whose belief is within the relative ``tolerance`` but not bitwise equal, and
+    ``largest_merge_difference`` is their largest relative difference;
+    ``underflow_frontier`` counts the frontier nodes left unexpanded because an observation
+    of positive probability had a float probability of 0 there.
     """
 
     product: Product
@@ -176,6 +207,10 @@ class BeliefGraph:
     nondeterministic: bool
     stopped_by: str | None
     seconds: float
+    merged_inexact: int = 0
+    largest_merge_difference: float = 0.0
+    flushed_nodes: int = 0
+    underflow_frontier: int = 0
 
     @property
     def n_nodes(self) -> int:
@@ -236,8 +271,8 @@ class BeliefGraph:
 
     def to_networkx(self) -> Any:
         """A :class:`networkx.MultiDiGraph`: node attributes ``q``, ``depth``, ``frontier``,
-        ``accepting``, ``memory`` (text) and ``support`` (number of states with positive
-        belief); one edge per (choice, observation) with ``prob``, ``action`` (name) and
+        ``accepting``, ``memory`` (text) and ``support`` (number of states in the structural
+        support); one edge per (choice, observation) with ``prob``, ``action`` (name) and
         ``observation`` (name, or ``""`` after an epsilon-action)."""
         import networkx as nx
 
@@ -272,8 +307,9 @@ def _components(mdp: FiniteMDP, nondeterministic: bool) -> list[np.ndarray]:
     return bottom_sccs(P)
 
 
-#: The smallest normal double. Belief entries below it are set to 0 after each update:
-#: floating point has lost its relative precision there (see the module docstring).
+#: The smallest normal double. Below it floating point has lost its relative precision: a
+#: belief value that falls below it is set to 0 (the state stays in the structural support;
+#: see the module docstring).
 _TINY = float(np.finfo(float).tiny)
 
 
@@ -332,6 +368,20 @@ def automaton_verdicts(ldba: Any) -> tuple[frozenset[int], frozenset[int]]:
 
 # -- belief keys ----------------------------------------------------------------------------------
 
+#: The default merge tolerance: relative, a few units in the last place of a double. Rounding
+#: noise of a few Bayes updates (different orders of the same observations) is merged; two
+#: beliefs of a converging chain are kept apart until they differ by less than this.
+DEFAULT_TOLERANCE = 1e-15
+
+#: Width (relative) of the hash buckets of belief entries, or the tolerance if that is larger.
+#: Much wider than the tolerance, so two beliefs within the tolerance rarely fall into
+#: neighbouring buckets (that would only cost a node); beliefs that share a bucket but differ
+#: by more than the tolerance are compared entry by entry and kept apart.
+_BUCKET = 1e-12
+
+#: The bucket code of a support entry whose value underflowed to 0.
+_ZERO_CODE = np.iinfo(np.int64).min
+
 
 def _belief_keys(B: np.ndarray, tolerance: float) -> list[bytes]:
     """One hashable key per row of ``B``: its support and the bucket of each positive entry."""
@@ -342,9 +392,15 @@ def _belief_keys(B: np.ndarray, tolerance: float) -> list[bytes]:
 
 def _sparse_keys(ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, tolerance: float
                  ) -> list[bytes]:
-    """Keys of sparse beliefs: row ``j`` is ``cols/vals[ptr[j]:ptr[j + 1]]``."""
+    """Keys of sparse beliefs: row ``j`` is ``cols/vals[ptr[j]:ptr[j + 1]]``, ``cols`` its
+    structural support and ``vals`` the values there (0 where the double underflowed). The
+    key holds the support and each entry's bucket (``tolerance > 0``) or its bits."""
+    vals = np.ascontiguousarray(vals, dtype=float)
     if tolerance > 0:
-        codes = np.floor(np.log(vals) / math.log1p(tolerance)).astype(np.int64)
+        codes = np.full(vals.size, _ZERO_CODE, dtype=np.int64)
+        pos = vals > 0
+        width = math.log1p(max(tolerance, _BUCKET))
+        codes[pos] = np.floor(np.log(vals[pos]) / width).astype(np.int64)
     else:
         codes = vals.view(np.int64)
     data = np.empty((cols.size, 2), dtype=np.int64)
@@ -355,11 +411,14 @@ def _sparse_keys(ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, tolerance:
     return [buf[s:e] for s, e in zip(b[:-1], b[1:], strict=True)]
 
 
-def _within(idx_a: np.ndarray, val_a: np.ndarray, idx_b: np.ndarray, val_b: np.ndarray,
-            tolerance: float) -> bool:
-    if idx_a.shape != idx_b.shape or not np.array_equal(idx_a, idx_b):
-        return False
-    return bool(np.all(np.abs(val_a - val_b) <= tolerance * np.maximum(val_a, val_b)))
+def _difference(val_a: np.ndarray, val_b: np.ndarray) -> float:
+    """The largest relative difference ``|a - b| / max(a, b)`` of two beliefs' values on the
+    same support (0 where both are 0)."""
+    diff = np.abs(val_a - val_b)
+    if not diff.any():
+        return 0.0
+    big = np.maximum(val_a, val_b)
+    return float((diff / np.where(big > 0, big, 1.0)).max())  # big = 0 only where diff = 0
 
 
 # -- exploration ----------------------------------------------------------------------------------
@@ -393,37 +452,76 @@ def _check_budgets(tolerance: Any, max_nodes: Any, max_depth: Any, max_seconds: 
     return tol, int(max_nodes), None if max_depth is None else int(max_depth), secs
 
 
-class _Store:
-    """Nodes found so far: keys, sparse beliefs, automaton states, memories, depths."""
+_Key = tuple[int, Hashable, bytes]
 
-    def __init__(self, tolerance: float) -> None:
+
+class _Store:
+    """Nodes found so far: keys, sparse beliefs (structural support ``bidx``, values ``bval``,
+    0 where the double underflowed), automaton states, memories, depths; the letters computed
+    so far, and what merging did."""
+
+    def __init__(self, tolerance: float, product: Product) -> None:
         self.tol = tolerance
-        self.index: dict[tuple[int, Hashable, bytes], int] = {}
-        self.collisions: dict[tuple[int, Hashable, bytes], list[int]] = {}
+        self.product = product
+        self.n_states = product.model.n_states
+        # Whether some proposition is decided from the support (then labels need the mask).
+        self.support_rules = any(getattr(product.labeler, "support_rules", ()))
+        self.index: dict[_Key, int] = {}
+        self.collisions: dict[_Key, list[int]] = {}
         self.bidx: list[np.ndarray] = []
         self.bval: list[np.ndarray] = []
         self.q: list[int] = []
         self.mem: list[Hashable] = []
         self.depth: list[int] = []
         self.special: dict[int, int] = {}  # SINK / ACCEPT -> its node
+        self.letters: dict[int, int] = {}  # node -> L(b), as far as computed
+        self.merged = 0  # merges of beliefs that are not bitwise equal ...
+        self.largest = 0.0  # ... and their largest relative difference
+        self.lost: list[int] = []  # nodes left unexpanded: a successor underflowed
 
     def __len__(self) -> int:
         return len(self.q)
 
-    def find(self, key: tuple[int, Hashable, bytes], idx: np.ndarray, val: np.ndarray) -> int:
-        """The node of ``key`` whose belief (sparse: ``idx``, ``val``) is within the tolerance;
-        -1 if the key is new, -2 if it is taken by beliefs outside the tolerance."""
+    def letter_of(self, idx: np.ndarray, val: np.ndarray) -> int:
+        """``L(b)`` of a sparse belief, support propositions decided from ``idx``."""
+        b = np.zeros((1, self.n_states))
+        b[0, idx] = val
+        mask = _mask(idx, self.n_states) if self.support_rules else None
+        return int(self.product.letters(b, mask)[0])
+
+    def letter(self, i: int) -> int:
+        if i not in self.letters:
+            self.letters[i] = self.letter_of(self.bidx[i], self.bval[i])
+        return self.letters[i]
+
+    def joins(self, val_a: np.ndarray, val_b: np.ndarray, letter_a: Callable[[], int],
+              letter_b: Callable[[], int]) -> bool:
+        """Whether a belief with values ``val_b`` is merged into one with values ``val_a`` on
+        the same support (their keys are equal): bitwise equal values, or values within the
+        relative tolerance and the same letter (a merge never changes a label). Merges of
+        unequal values are counted."""
+        d = _difference(val_a, val_b)
+        if d == 0:
+            return True
+        if d > self.tol or letter_a() != letter_b():
+            return False
+        self.merged += 1
+        self.largest = max(self.largest, d)
+        return True
+
+    def find(self, key: _Key, val: np.ndarray, own: Callable[[], int]) -> int:
+        """The node of ``key`` (which holds the support) that the belief with values ``val``
+        and letter ``own()`` joins; -1 if the key is new, -2 if it is taken by beliefs it
+        does not join."""
         i = self.index.get(key, -1)
         if i < 0 or self.tol == 0:
             return i
-        if _within(self.bidx[i], self.bval[i], idx, val, self.tol):
-            return i
-        for j in self.collisions.get(key, ()):
-            if _within(self.bidx[j], self.bval[j], idx, val, self.tol):
+        for j in (i, *self.collisions.get(key, ())):
+            if self.joins(self.bval[j], val, functools.partial(self.letter, j), own):
                 return j
         return -2
 
-    def add(self, key: tuple[int, Hashable, bytes], code: int, idx: np.ndarray, val: np.ndarray,
+    def add(self, key: _Key, code: int, idx: np.ndarray, val: np.ndarray,
             q: int, mem: Hashable, depth: int) -> int:
         i = len(self.q)
         if code == -1:
@@ -438,17 +536,27 @@ class _Store:
         return i
 
     def sparse(self, ids: list[int], n_states: int) -> sp.csr_array:
+        """The beliefs of ``ids`` as rows of a csr array whose pattern is the structural
+        support (explicit zeros where the value underflowed)."""
         idx = [self.bidx[i] for i in ids]
         ptr = np.zeros(len(ids) + 1, dtype=np.int64)
         np.cumsum([a.size for a in idx], out=ptr[1:])
         return sp.csr_array((np.concatenate([self.bval[i] for i in ids]), np.concatenate(idx),
                              ptr), shape=(len(ids), n_states))
 
-    def dense(self, ids: list[int], n_states: int) -> np.ndarray:
-        B = np.zeros((len(ids), n_states))
-        for r, i in enumerate(ids):
-            B[r, self.bidx[i]] = self.bval[i]
-        return B
+
+def _mask(idx: np.ndarray, n_states: int) -> np.ndarray:
+    m = np.zeros((1, n_states), dtype=bool)
+    m[0, idx] = True
+    return m
+
+
+def _support_mask(Bs: sp.csr_array) -> np.ndarray:
+    """The boolean ``(n, S)`` support of the rows of a csr array: its pattern, zeros kept."""
+    n, S = Bs.shape
+    mask = np.zeros((n, S), dtype=bool)
+    mask[np.repeat(np.arange(n), np.diff(Bs.indptr)), Bs.indices] = True
+    return mask
 
 
 def _policy_actions(controller: Controller, B: np.ndarray, Q: np.ndarray,
@@ -478,6 +586,64 @@ def _policy_actions(controller: Controller, B: np.ndarray, Q: np.ndarray,
             f"({type(e).__name__}: {e}); is it a policy for another model?") from e
 
 
+class _ActionData:
+    """One model action as the Bayes update needs it."""
+
+    def __init__(self, T: Any, Z: np.ndarray, Zs: sp.csr_array | None = None) -> None:
+        self.T = T  # (S, S), dense or sparse
+        self.Z = np.asarray(Z)  # (S, O)
+        self.Zs = sp.csr_array(Z) if Zs is None else Zs
+        scale = _min_positive(T) * _min_positive(Z)
+        #: Beliefs whose values are all at least ``floor`` cannot underflow in this update:
+        #: ``floor * min T * min Z >= 4 * tiny`` over the positive entries.
+        self.floor = 4 * _TINY / scale if scale > 0 else math.inf
+
+    @functools.cached_property
+    def Ts(self) -> sp.csr_array:
+        """T as csr (for the structural update only)."""
+        return sp.csr_array(self.T)
+
+    @functools.cached_property
+    def Tpat(self) -> sp.csr_array:
+        """The pattern of T: 1 where ``T > 0``."""
+        Ts = self.Ts
+        return sp.csr_array(((Ts.data > 0).astype(float), Ts.indices, Ts.indptr),
+                            shape=Ts.shape)
+
+
+def _min_positive(M: Any) -> float:
+    data = M.data if sp.issparse(M) else np.asarray(M).ravel()
+    pos = data[data > 0]
+    return float(pos.min()) if pos.size else 1.0
+
+
+@dataclasses.dataclass
+class _Context:
+    """What one exploration works with, and the choices and edges it has made so far."""
+
+    product: Product
+    controller: Controller | None
+    store: _Store
+    qmap: np.ndarray  # automaton state -> itself, or SINK / ACCEPT when decided
+    actions: list[_ActionData]
+    dense_T: bool
+    done: list[int] = dataclasses.field(default_factory=list)
+    choice_node: list[int] = dataclasses.field(default_factory=list)
+    choice_act: list[int] = dataclasses.field(default_factory=list)
+    e_choice: list[int] = dataclasses.field(default_factory=list)
+    e_dst: list[int] = dataclasses.field(default_factory=list)
+    e_prob: list[np.ndarray] = dataclasses.field(default_factory=list)
+    e_obs: list[np.ndarray] = dataclasses.field(default_factory=list)
+
+    @property
+    def by_verifier(self) -> bool:
+        return self.controller is None or self.controller.epsilon_by_verifier
+
+    @property
+    def has_memory(self) -> bool:
+        return self.controller is not None and self.controller.has_memory
+
+
 def _explore(
     product: Product,
     controller: Controller | None,
@@ -493,37 +659,26 @@ def _explore(
                                                             max_seconds)
     report = progress_reporter(progress)
     model = product.model
-    S, A = model.n_states, model.n_actions
-    by_verifier = controller is None or controller.epsilon_by_verifier
-    has_memory = controller is not None and controller.has_memory
-    store = _Store(tol)
-    p0 = np.asarray(product.initial_belief, dtype=float)
-    q0 = int(product.initial_state)
-    m0 = controller.memory0 if controller is not None else None
-    Zsparse = [sp.csr_array(model.Z[a]) for a in range(A)]
-    dense_T = not any(sp.issparse(t) for t in model.T)
     # Automaton states whose verdict does not depend on the word: their nodes are decided.
     universal, dead = automaton_verdicts(product.ldba)
     qmap = np.arange(product.ldba.n_states + 1, dtype=np.int64)
     qmap[-1] = SINK
     qmap[sorted(dead)] = SINK
     qmap[sorted(universal)] = ACCEPT
-    q0m = int(qmap[q0])
-    key0 = (q0m, m0, _belief_keys(p0[None, :], tol)[0])
-    store.add(key0, -1, np.flatnonzero(p0), p0[p0 > 0], q0m, m0, 0)
+    ctx = _Context(product, controller, _Store(tol, product), qmap,
+                   [_ActionData(model.T[a], model.Z[a]) for a in range(model.n_actions)],
+                   not any(sp.issparse(t) for t in model.T))
+    store = ctx.store
+    p0 = np.asarray(product.initial_belief, dtype=float)
+    q0m = int(qmap[int(product.initial_state)])
+    m0 = controller.memory0 if controller is not None else None
+    store.add((q0m, m0, _belief_keys(p0[None, :], tol)[0]), -1, np.flatnonzero(p0), p0[p0 > 0],
+              q0m, m0, 0)
     if q0m < 0:
         store.special[q0m] = 0
     pending: deque[int] = deque([0] if q0m >= 0 else [])
-    done_ids: list[int] = []
-    choice_node: list[int] = []
-    choice_act: list[int] = []
-    e_choice: list[int] = []
-    e_dst: list[int] = []
-    e_prob: list[np.ndarray] = []
-    e_obs: list[np.ndarray] = []
     stopped: str | None = None
     depth_seen = 0
-
     while pending:
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             stopped = "max_seconds"
@@ -538,143 +693,218 @@ def _explore(
         if not batch:
             break
         depth_seen = max(depth_seen, store.depth[batch[-1]])
-        Bs = store.sparse(batch, S)
-        B = Bs.toarray()
-        Q = np.array([store.q[i] for i in batch], dtype=np.int64)
-        mems = [store.mem[i] for i in batch]
-        # delta(q, L(b)): the label of the belief being left; decided states mapped.
-        q_next = qmap[product.automaton_step(Q, B)]
-        if controller is None:
-            acts_per = [list(range(A)) + list(product.epsilon_actions_at(int(q))) for q in Q]
-        else:
-            pol = _policy_actions(controller, B, Q, mems)
-            acts_per = [[int(a)] + (list(product.epsilon_actions_at(int(q))) if by_verifier
-                                    and a < A else []) for a, q in zip(pol, Q, strict=True)]
-        upd = {a: _bayes(B if dense_T else Bs, rows, model.T[a], model.Z[a], tol, Zsparse[a])
-               for a in range(A)
-               if (rows := [r for r, acts in enumerate(acts_per) if a in acts])}
-
-        full = False
-        for r, i in enumerate(batch):
-            qn = int(q_next[r])
-            m = mems[r]
-            cand: list[_Candidate] = []
-            new_here: dict[_Key, int] = {}
-
-            plan: list[tuple[int, np.ndarray, list[int], np.ndarray]] = []
-            for a in acts_per[r]:
-                if a < A:
-                    ptr, cols, vals, keys, where, probs, obs = upd[a]
-                    lo, hi = where[r]
-                    tg = []
-                    for j in range(lo, hi):
-                        o = int(obs[j])
-                        m2 = controller.next_memory(m, a, o) if has_memory else m  # type: ignore[union-attr]
-                        s0, s1 = ptr[j], ptr[j + 1]
-                        tg.append(_target(store, cand, new_here, (qn, m2, keys[j]), cols[s0:s1],
-                                          vals[s0:s1], qn, m2))
-                    plan.append((a, probs[lo:hi], tg, obs[lo:hi]))
-                else:
-                    t = int(qmap[product.epsilon_actions[a - A][1]])
-                    m2 = controller.next_memory(m, a, -1) if has_memory else m  # type: ignore[union-attr]
-                    bi, bv = store.bidx[i], store.bval[i]
-                    key = (t, m2, _sparse_keys(np.array([0, bi.size]), bi, bv, tol)[0])
-                    plan.append((a, np.ones(1), [_target(store, cand, new_here, key, bi, bv, t,
-                                                         m2)],
-                                 np.array([-1], dtype=np.int64)))
-            if len(store) + len(cand) > max_nodes:
-                full = True
-                pending.extendleft(reversed(batch[r:]))  # unexpanded: frontier
-                stopped = "max_nodes"
-                break
-            d = store.depth[i] + 1
-            created = []
-            for key, code, bi, bv, qq, mm in cand:
-                nid = store.add(key, code, bi, bv, qq, mm, d)
-                if qq < 0:
-                    store.special[qq] = nid
-                else:
-                    pending.append(nid)
-                created.append(nid)
-            done_ids.append(i)
-            for a, probs, tg, obs in plan:
-                c = len(choice_node)
-                choice_node.append(i)
-                choice_act.append(a)
-                e_dst.extend([t if t >= 0 else created[-1 - t] for t in tg])
-                e_choice.extend([c] * len(tg))
-                e_prob.append(probs)
-                e_obs.append(obs)
-        report(ExplorationProgress(len(store), len(done_ids), len(pending), depth_seen,
+        full = _expand_batch(ctx, batch, pending, max_nodes)
+        report(ExplorationProgress(len(store), len(ctx.done), len(pending), depth_seen,
                                    time.perf_counter() - t0), False)
         if full:
+            stopped = "max_nodes"
             break
+    return _assemble(ctx, stopped, depth_seen, t0, report)
 
-    n = len(store)
+
+def _expand_batch(ctx: _Context, batch: list[int], pending: deque[int], max_nodes: int) -> bool:
+    """Expand the nodes of ``batch`` (one vectorised Bayes update per action); True when the
+    node budget stopped it (the rest of the batch goes back to ``pending``)."""
+    store, product = ctx.store, ctx.product
+    S, A = product.model.n_states, product.model.n_actions
+    Bs = store.sparse(batch, S)
+    B = Bs.toarray()
+    Q = np.array([store.q[i] for i in batch], dtype=np.int64)
+    mems = [store.mem[i] for i in batch]
+    # delta(q, L(b)): the label of the belief being left, support propositions decided from
+    # the structural support; decided states mapped.
+    letters = product.letters(B, _support_mask(Bs) if store.support_rules else None)
+    store.letters.update(zip(batch, letters.tolist(), strict=True))
+    q_next = ctx.qmap[product.ldba.step_batch(Q, letters)]
+    if ctx.controller is None:
+        acts_per = [list(range(A)) + list(product.epsilon_actions_at(int(q))) for q in Q]
+    else:
+        pol = _policy_actions(ctx.controller, B, Q, mems)
+        acts_per = [[int(a)] + (list(product.epsilon_actions_at(int(q))) if ctx.by_verifier
+                                and a < A else []) for a, q in zip(pol, Q, strict=True)]
+    mins = np.minimum.reduceat(Bs.data, Bs.indptr[:-1])
+    upd = {a: _bayes_batch(Bs, B if ctx.dense_T else None, mins, rows, ctx.actions[a],
+                           store.tol)
+           for a in range(A) if (rows := [r for r, acts in enumerate(acts_per) if a in acts])}
+    letters_of = _SuccessorLetters(store, upd)
+    for r, i in enumerate(batch):
+        if any(r in upd[a].lost for a in acts_per[r] if a < A):
+            store.lost.append(i)  # a successor cannot be computed: stays frontier
+            continue
+        saved = store.merged, store.largest
+        plan, cand = _plan_node(ctx, upd, letters_of, r, i, int(q_next[r]), mems[r],
+                                acts_per[r])
+        if len(store) + len(cand) > max_nodes:
+            store.merged, store.largest = saved
+            pending.extendleft(reversed(batch[r:]))  # unexpanded: frontier
+            return True
+        _commit(ctx, pending, i, plan, cand)
+    return False
+
+
+class _SuccessorLetters:
+    """The letters of the successors in a batch's updates, computed per action when a merge
+    check first needs one (one vectorised labelling of all of that action's successors)."""
+
+    def __init__(self, store: _Store, upd: dict[int, _Updates]) -> None:
+        self.store, self.upd = store, upd
+        self.done: dict[int, np.ndarray] = {}
+
+    def get(self, a: int, j: int) -> int:
+        if a not in self.done:
+            self.done[a] = _update_letters(self.store, self.upd[a])
+        return int(self.done[a][j])
+
+    def known(self, a: int, j: int) -> int | None:
+        got = self.done.get(a)
+        return None if got is None else int(got[j])
+
+
+def _update_letters(store: _Store, u: _Updates) -> np.ndarray:
+    """``L(b)`` of every successor of an update, support propositions from the support; in
+    chunks of at most about 4 million dense entries."""
+    S = store.n_states
+    n = len(u.ptr) - 1
+    out = np.zeros(n, dtype=np.int64)
+    step = max(1, (1 << 22) // S)
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        a, b = u.ptr[lo], u.ptr[hi]
+        rows = np.repeat(np.arange(hi - lo), np.diff(u.ptr[lo:hi + 1]))
+        B = np.zeros((hi - lo, S))
+        B[rows, u.cols[a:b]] = u.vals[a:b]
+        mask = None
+        if store.support_rules:
+            mask = np.zeros((hi - lo, S), dtype=bool)
+            mask[rows, u.cols[a:b]] = True
+        out[lo:hi] = store.product.letters(B, mask)
+    return out
+
+
+# A new node an expansion would create: key, index code, support, values, automaton state,
+# memory, and its letter (computed on demand) and the letter if already known.
+_Candidate = tuple[_Key, int, np.ndarray, np.ndarray, int, Hashable, Callable[[], int],
+                   Callable[[], "int | None"]]
+_Plan = tuple[int, np.ndarray, list[int], np.ndarray]
+
+
+def _plan_node(ctx: _Context, upd: dict[int, _Updates], letters_of: _SuccessorLetters, r: int,
+               i: int, qn: int, m: Hashable, acts: list[int]
+               ) -> tuple[list[_Plan], list[_Candidate]]:
+    """The choices of node ``i`` (batch row ``r``): per action its successor probabilities,
+    targets (see :func:`_target`) and observations, and the new nodes it would create."""
+    store, product = ctx.store, ctx.product
+    A = product.model.n_actions
+    nxt = ctx.controller.next_memory if ctx.has_memory else None  # type: ignore[union-attr]
+    cand: list[_Candidate] = []
+    new_here: dict[_Key, int] = {}
+    plan: list[_Plan] = []
+    for a in acts:
+        if a < A:
+            u = upd[a]
+            lo, hi = u.where[r]
+            tg = []
+            for j in range(lo, hi):
+                m2 = nxt(m, a, int(u.obs[j])) if nxt is not None else m
+                s0, s1 = u.ptr[j], u.ptr[j + 1]
+                tg.append(_target(store, cand, new_here, (qn, m2, u.keys[j]), u.cols[s0:s1],
+                                  u.vals[s0:s1], qn, m2, functools.partial(letters_of.get, a, j),
+                                  functools.partial(letters_of.known, a, j)))
+            plan.append((a, u.probs[lo:hi], tg, u.obs[lo:hi]))
+        else:
+            t = int(ctx.qmap[product.epsilon_actions[a - A][1]])
+            m2 = nxt(m, a, -1) if nxt is not None else m
+            bi, bv = store.bidx[i], store.bval[i]
+            key = (t, m2, _sparse_keys(np.array([0, bi.size]), bi, bv, store.tol)[0])
+            same = functools.partial(store.letter, i)  # the belief stays: so does its letter
+            plan.append((a, np.ones(1), [_target(store, cand, new_here, key, bi, bv, t, m2, same,
+                                                 same)], np.array([-1], dtype=np.int64)))
+    return plan, cand
+
+
+def _commit(ctx: _Context, pending: deque[int], i: int, plan: list[_Plan],
+            cand: list[_Candidate]) -> None:
+    """Create the new nodes of node ``i``'s expansion and record its choices and edges."""
+    store = ctx.store
+    d = store.depth[i] + 1
+    created = []
+    for key, code, bi, bv, qq, mm, _, known in cand:
+        nid = store.add(key, code, bi, bv, qq, mm, d)
+        if qq < 0:
+            store.special[qq] = nid
+        else:
+            pending.append(nid)
+            letter = known()
+            if letter is not None:
+                store.letters[nid] = letter
+        created.append(nid)
+    ctx.done.append(i)
+    for a, probs, tg, obs in plan:
+        c = len(ctx.choice_node)
+        ctx.choice_node.append(i)
+        ctx.choice_act.append(a)
+        ctx.e_dst.extend([t if t >= 0 else created[-1 - t] for t in tg])
+        ctx.e_choice.extend([c] * len(tg))
+        ctx.e_prob.append(probs)
+        ctx.e_obs.append(obs)
+
+
+def _assemble(ctx: _Context, stopped: str | None, depth_seen: int, t0: float,
+              report: Callable[[ExplorationProgress, bool], None]) -> BeliefGraph:
+    """The :class:`BeliefGraph` of a finished exploration."""
+    store, product = ctx.store, ctx.product
+    n, S = len(store), product.model.n_states
     expanded = np.zeros(n, dtype=bool)
-    expanded[done_ids] = True
+    expanded[ctx.done] = True
     qs = np.array(store.q, dtype=np.int64)
     frontier = ~expanded & (qs >= 0)
     if not frontier.any():
         stopped = None
+    elif stopped is None:
+        stopped = "underflow"  # only nodes whose successors floating point cannot compute
     # Choices grouped by node, in the order they were made (node ids grow along the BFS, but
     # a batch's expansions interleave, so sort stably by node).
-    cn = np.array(choice_node, dtype=np.int64)
+    cn = np.array(ctx.choice_node, dtype=np.int64)
     order = np.argsort(cn, kind="stable")
     remap = np.empty_like(order)
     remap[order] = np.arange(order.size)
     counts = np.bincount(cn, minlength=n)
     choice_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    choice_actions = np.array(choice_act, dtype=np.int64)[order]
-    ch = remap[np.array(e_choice, dtype=np.int64)]
-    dst = np.array(e_dst, dtype=np.int64)
-    prob = np.concatenate(e_prob).astype(float) if e_prob else np.zeros(0)
-    obs = np.concatenate(e_obs).astype(np.int64) if e_obs else np.zeros(0, dtype=np.int64)
+    choice_actions = np.array(ctx.choice_act, dtype=np.int64)[order]
+    ch = remap[np.array(ctx.e_choice, dtype=np.int64)]
+    dst = np.array(ctx.e_dst, dtype=np.int64)
+    prob = np.concatenate(ctx.e_prob).astype(float) if ctx.e_prob else np.zeros(0)
+    obs = (np.concatenate(ctx.e_obs).astype(np.int64) if ctx.e_obs
+           else np.zeros(0, dtype=np.int64))
     eorder = np.argsort(ch, kind="stable")
     ch, dst, prob, obs = ch[eorder], dst[eorder], prob[eorder], obs[eorder]
-    choice_of_node = np.repeat(np.arange(n), counts)
-    src = choice_of_node[ch]
-    act = choice_actions[ch]
-    nnz = np.array([ix.size for ix in store.bidx], dtype=np.int64)
-    beliefs = sp.csr_array(
-        (np.concatenate(store.bval), np.concatenate(store.bidx),
-         np.concatenate([[0], np.cumsum(nnz)])),
-        shape=(n, S),
-    )
+    src = np.repeat(np.arange(n), counts)[ch]
+    beliefs = store.sparse(list(range(n)), S)
+    flushed = np.zeros(n, dtype=bool)
+    flushed[np.repeat(np.arange(n), np.diff(beliefs.indptr))[beliefs.data == 0]] = True
     seconds = time.perf_counter() - t0
-    report(ExplorationProgress(n, len(done_ids), int(frontier.sum()), depth_seen, seconds), True)
+    report(ExplorationProgress(n, len(ctx.done), int(frontier.sum()), depth_seen, seconds),
+           True)
     return BeliefGraph(
-        product=product,
-        beliefs=beliefs,
-        automaton_states=qs,
-        memories=tuple(store.mem),
-        depths=np.array(store.depth, dtype=np.int64),
-        choice_start=choice_start,
-        choice_actions=choice_actions,
-        src=src,
-        dst=dst,
-        prob=prob,
-        action=act,
-        observation=obs,
-        choice=ch,
-        frontier=frontier,
+        product=product, beliefs=beliefs, automaton_states=qs, memories=tuple(store.mem),
+        depths=np.array(store.depth, dtype=np.int64), choice_start=choice_start,
+        choice_actions=choice_actions, src=src, dst=dst, prob=prob, action=choice_actions[ch],
+        observation=obs, choice=ch, frontier=frontier,
         accepting=(np.asarray(product.is_accepting(np.maximum(qs, 0)), dtype=bool).reshape(n)
                    & (qs >= 0)) | (qs == ACCEPT),
-        tolerance=tol,
-        nondeterministic=bool((counts > 1).any()),
-        stopped_by=stopped,
-        seconds=seconds,
+        tolerance=store.tol, nondeterministic=bool((counts > 1).any()), stopped_by=stopped,
+        seconds=seconds, merged_inexact=store.merged,
+        largest_merge_difference=store.largest, flushed_nodes=int(flushed.sum()),
+        underflow_frontier=int(frontier[store.lost].sum()) if store.lost else 0,
     )
-
-
-_Key = tuple[int, Hashable, bytes]
-_Candidate = tuple[_Key, int, np.ndarray, np.ndarray, int, Hashable]
 
 
 def _target(store: _Store, cand: list[_Candidate], new_here: dict[_Key, int], key: _Key,
-            bi: np.ndarray, bv: np.ndarray, q: int, mem: Hashable) -> int:
+            bi: np.ndarray, bv: np.ndarray, q: int, mem: Hashable, own: Callable[[], int],
+            known: Callable[[], int | None]) -> int:
     """The node a successor goes to: an id ``>= 0``, or ``-(1 + k)`` for new candidate ``k``
-    (created only if the whole expansion fits the node budget)."""
+    (created only if the whole expansion fits the node budget). ``own`` gives the
+    successor's letter (for merge checks), ``known`` the letter if already computed."""
     if q < 0:  # SINK or ACCEPT: one node each, whatever the belief
         if q in store.special:
             return store.special[q]
@@ -682,37 +912,89 @@ def _target(store: _Store, cand: list[_Candidate], new_here: dict[_Key, int], ke
         if skey in new_here:
             return -1 - new_here[skey]
         new_here[skey] = len(cand)
-        cand.append((skey, -1, bi, bv, q, None))
+        cand.append((skey, -1, bi, bv, q, None, own, known))
         return -len(cand)
-    node = store.find(key, bi, bv)
+    node = store.find(key, bv, own)
     if node >= 0:
         return node
     k = new_here.get(key, -1)
-    if k >= 0 and (store.tol == 0 or _within(cand[k][2], cand[k][3], bi, bv, store.tol)):
+    if k >= 0 and (store.tol == 0 or store.joins(cand[k][3], bv, cand[k][6], own)):
         return -1 - k
     if k < 0:
         new_here[key] = len(cand)
-    # A second belief with a taken key but outside the tolerance becomes a collision entry.
-    cand.append((key, node if k < 0 else -2, bi, bv, q, mem))
+    # A second belief with a taken key but not joined to it becomes a collision entry.
+    cand.append((key, node if k < 0 else -2, bi, bv, q, mem, own, known))
     return -len(cand)
+
+
+class _Updates(NamedTuple):
+    """The Bayes successors of some beliefs under one action (:func:`_bayes_batch`)."""
+
+    ptr: np.ndarray
+    cols: np.ndarray
+    vals: np.ndarray
+    keys: list[bytes]
+    where: dict[int, tuple[int, int]]
+    probs: np.ndarray
+    obs: np.ndarray
+    lost: frozenset[int]
+
+
+# A part of an update: ptr, cols, vals, where, probabilities, observations.
+_Part = tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, tuple[int, int]], np.ndarray,
+              np.ndarray]
 
 
 def _bayes(B: Any, rows: list[int], T: Any, Z: np.ndarray, tol: float,
            Zs: sp.csr_array | None = None) -> tuple[
         np.ndarray, np.ndarray, np.ndarray, list[bytes], dict[int, tuple[int, int]], np.ndarray,
         np.ndarray]:
-    """Bayes updates of the beliefs ``B[rows]`` (dense or csr) under one action, all
-    observations at once.
+    """Bayes updates of the beliefs ``B[rows]`` (dense or csr; the support is the nonzero
+    pattern) under one action, all observations at once: ``(ptr, cols, vals, keys, where,
+    probs, obs)`` of :func:`_bayes_batch`."""
+    Bs = sp.csr_array(B)
+    dense = None if sp.issparse(B) else np.asarray(B, dtype=float)
+    mins = np.minimum.reduceat(Bs.data, Bs.indptr[:-1])
+    u = _bayes_batch(Bs, dense, mins, rows, _ActionData(T, Z, Zs), tol)
+    return u.ptr, u.cols, u.vals, u.keys, u.where, u.probs, u.obs
 
-    ``b^{a,o}(s') = b T[a](s') Z[a](s', o) / P(o | b, a)`` (paper, eq. "belief update"),
-    computed sparsely: successor ``j`` (one per belief and observation of positive
-    probability, grouped by belief) has support ``cols[ptr[j]:ptr[j + 1]]`` and values
-    ``vals[...]``. Also returned: the keys, ``where[row] = (start, end)`` of each belief's
-    successors, their probabilities ``P(o | b, a)`` (normalised per belief, as
-    :meth:`toolkit.product.Product.successors` does) and observations.
+
+def _bayes_batch(Bs: sp.csr_array, B: np.ndarray | None, mins: np.ndarray, rows: list[int],
+                 act: _ActionData, tol: float) -> _Updates:
+    """Bayes updates of the beliefs ``Bs[rows]`` under one action, all observations at once.
+
+    ``b^{a,o}(s') = b T[a](s') Z[a](s', o) / P(o | b, a)`` (paper, eq. "belief update").
+    ``Bs`` holds the beliefs with their structural support as pattern (explicit zeros where
+    the double underflowed); ``B`` is the same dense, for a dense model, or None; ``mins``
+    the smallest value of each row. Successor ``j`` (one per belief and observation of
+    positive probability, grouped by belief) has support ``cols[ptr[j]:ptr[j + 1]]`` and
+    values ``vals[...]``; also returned: the keys, ``where[row] = (start, end)`` of each
+    belief's successors, their probabilities ``P(o | b, a)`` (normalised per belief, as
+    :meth:`toolkit.product.Product.successors` does), observations, and the ``lost`` rows.
+
+    Rows whose values are all at least ``act.floor`` cannot underflow: their float support
+    is the structural one. When all rows are such, they take :func:`_bayes_fast`; otherwise
+    all take :func:`_bayes_slow`, which propagates the support through the supports of T
+    and Z, whatever the values. A row with an observation of positive probability whose float
+    probability is 0 has no successor computed and is ``lost``.
     """
+    lost: set[int] = set()
+    if bool((mins[rows] >= act.floor).all()):
+        use_dense = B is not None and not sp.issparse(act.T)
+        part = _bayes_fast(B if use_dense else Bs, rows, act)
+    else:  # one pass for the batch: per-batch costs dominate narrow graphs
+        part = _bayes_slow(Bs, rows, act, lost)
+    ptr, cols, vals, where, probs, obs = part
+    return _Updates(ptr, cols, vals, _sparse_keys(ptr, cols, vals, tol), where, probs, obs,
+                    frozenset(lost))
+
+
+def _bayes_fast(B: Any, rows: list[int], act: _ActionData) -> _Part:
+    """The update of rows that cannot underflow, vectorised (sparse unless B and T are
+    dense); the float support of each successor is its structural support."""
+    T, Z, Zs = act.T, act.Z, act.Zs
     if not sp.issparse(T) and not sp.issparse(B):
-        return _bayes_dense(B[rows], T, Z, tol, rows)
+        return _bayes_dense(B[rows], T, Z, rows)
     # Predicted state distributions b T[a], sparse: beliefs are usually far from full support.
     Br = B if len(rows) == B.shape[0] else B[rows]
     if not sp.issparse(Br):
@@ -726,8 +1008,6 @@ def _bayes(B: Any, rows: list[int], T: Any, Z: np.ndarray, tol: float,
     # The products pred(r, s) * Z(s, o) for every pair of positive factors, in (r, s, o) order.
     pr = np.repeat(np.arange(pred.shape[0]), np.diff(pred.indptr))
     ps, pv = pred.indices, pred.data
-    if Zs is None:
-        Zs = sp.csr_array(Z)
     cnt = np.diff(Zs.indptr)[ps]
     zi = np.repeat(Zs.indptr[ps], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt,
                                                                           cnt))
@@ -735,47 +1015,83 @@ def _bayes(B: Any, rows: list[int], T: Any, Z: np.ndarray, tol: float,
     ev = np.repeat(pv, cnt) * Zs.data[zi]
     es = np.repeat(ps, cnt)
     er = np.repeat(pr, cnt)
-    pos = ev > 0  # an underflow to 0 is no successor (and its pair may not exist)
+    pos = ev > 0  # explicit zeros of Z
     eo, ev, es, er = eo[pos], ev[pos], es[pos], er[pos]
     pair = np.searchsorted(rr * n_obs + oo, er * n_obs + eo)
     # Group by (belief, observation); a stable sort keeps the states ascending in each group.
     order = np.argsort(pair, kind="stable")
     pair, cols, vals = pair[order], es[order], ev[order] / p[pair[order]]
-    # Flush subnormal entries to 0 (and renormalise): kept, they lose relative precision
-    # with every update and multiply near-duplicate nodes, and merging them would let a
-    # belief that drifts towards a face of the simplex come back (a false recurrence).
-    small = vals < _TINY
-    if small.any():
-        keep = ~small
-        pair, cols, vals = pair[keep], cols[keep], vals[keep]
-        vals = vals / np.bincount(pair, weights=vals, minlength=rr.size)[pair]
     ptr = np.searchsorted(pair, np.arange(rr.size + 1))
+    return (ptr, cols, vals) + _grouping(rows, rr, p, oo)
+
+
+def _grouping(rows: list[int], rr: np.ndarray, p: np.ndarray, oo: np.ndarray
+              ) -> tuple[dict[int, tuple[int, int]], np.ndarray, np.ndarray]:
+    """``where``, normalised probabilities and observations of successors ``(rr, oo)``."""
     tot = np.bincount(rr, weights=p, minlength=len(rows))
     starts = np.searchsorted(rr, np.arange(len(rows) + 1))
     where = {r: (int(starts[k]), int(starts[k + 1])) for k, r in enumerate(rows)}
-    return (ptr, cols, vals, _sparse_keys(ptr, cols, vals, tol), where, p / tot[rr],
-            oo.astype(np.int64))
+    return where, p / tot[rr], oo.astype(np.int64)
 
 
-def _bayes_dense(B: np.ndarray, T: np.ndarray, Z: np.ndarray, tol: float, rows: list[int]
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes],
-                            dict[int, tuple[int, int]], np.ndarray, np.ndarray]:
-    """:func:`_bayes` for a dense model (small state spaces): the same numbers, dense."""
+def _bayes_dense(B: np.ndarray, T: np.ndarray, Z: np.ndarray, rows: list[int]) -> _Part:
+    """:func:`_bayes_fast` for a dense model (small state spaces): the same numbers, dense."""
     pred = B @ T
     joint = pred @ Z
     rr, oo = np.nonzero(joint > 0)
     p = joint[rr, oo]
     Bn = pred[rr] * Z[:, oo].T / p[:, None]
-    Bn[Bn < _TINY] = 0.0  # flush subnormals, as in _bayes
-    Bn /= Bn.sum(axis=1, keepdims=True)
     r2, cols = np.nonzero(Bn)
     vals = Bn[r2, cols]
     ptr = np.searchsorted(r2, np.arange(rr.size + 1))
-    tot = np.bincount(rr, weights=p, minlength=len(rows))
-    starts = np.searchsorted(rr, np.arange(len(rows) + 1))
-    where = {r: (int(starts[k]), int(starts[k + 1])) for k, r in enumerate(rows)}
-    return (ptr, cols, vals, _sparse_keys(ptr, cols, vals, tol), where, p / tot[rr],
-            oo.astype(np.int64))
+    return (ptr, cols, vals) + _grouping(rows, rr, p, oo)
+
+
+def _bayes_slow(Bs: sp.csr_array, rows: list[int], act: _ActionData, lost: set[int]) -> _Part:
+    """The update of rows that may underflow, vectorised, with the support propagated
+    structurally: successor ``(r, o)`` has support ``{s' : T(s, s') > 0 for some s in
+    supp(b_r), Z(s', o) > 0}`` whatever the values, and values below the smallest normal
+    double become 0 in it (renormalised). A row with an observation of positive probability
+    whose float probability is 0 goes into ``lost`` and gets no successors."""
+    Br = sp.csr_array(Bs[rows])
+    n, S = Br.shape
+    n_obs = act.Z.shape[1]
+    ones = sp.csr_array((np.ones(Br.nnz), Br.indices, Br.indptr), shape=Br.shape)
+    reach = sp.csr_array(ones @ act.Tpat)  # the structural pattern of b T
+    reach.sort_indices()
+    pf = sp.csr_array(Br @ act.Ts)  # its float values (a sub-pattern)
+    pf.sort_indices()
+    pr = np.repeat(np.arange(n), np.diff(reach.indptr))
+    ps = reach.indices.astype(np.int64)
+    pv = np.zeros(ps.size)
+    fr = np.repeat(np.arange(n), np.diff(pf.indptr))
+    pv[np.searchsorted(pr * S + ps, fr * S + pf.indices)] = pf.data
+    # Every structural pair (r, s) with every positive Z(s, o), in (r, s, o) order.
+    Zs = act.Zs
+    cnt = np.diff(Zs.indptr)[ps]
+    zi = np.repeat(Zs.indptr[ps], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt,
+                                                                          cnt))
+    pk = np.repeat(pr, cnt) * n_obs + Zs.indices[zi]
+    order = np.argsort(pk, kind="stable")  # by (r, o); states stay ascending
+    pk, es = pk[order], np.repeat(ps, cnt)[order]
+    ev = (np.repeat(pv, cnt) * Zs.data[zi])[order]
+    first = np.ones(pk.size, dtype=bool)
+    first[1:] = pk[1:] != pk[:-1]
+    keys = pk[first]
+    pair = np.cumsum(first) - 1  # pk is sorted: one pair per run
+    p = np.bincount(pair, weights=ev, minlength=keys.size)
+    rr, oo = keys // n_obs, keys % n_obs
+    dead = np.unique(rr[~(p > 0)])  # an observation the doubles cannot represent
+    lost.update(rows[int(k)] for k in dead)
+    ok = ~np.isin(rr, dead)
+    keep = ok[pair]
+    pair = (np.cumsum(ok) - 1)[pair[keep]]
+    es, ev, rr, oo, p = es[keep], ev[keep], rr[ok], oo[ok], p[ok]
+    vals = ev / p[pair]
+    vals[vals < _TINY] = 0.0
+    vals = vals / np.bincount(pair, weights=vals, minlength=p.size)[pair]
+    ptr = np.searchsorted(pair, np.arange(p.size + 1))
+    return (ptr, es, vals) + _grouping(rows, rr, p, oo)
 
 
 # -- public API -----------------------------------------------------------------------------------
@@ -785,7 +1101,7 @@ def explore(
     product: Product,
     controller: Controller,
     *,
-    tolerance: float = 1e-12,
+    tolerance: float = DEFAULT_TOLERANCE,
     max_nodes: int = 100_000,
     max_depth: int | None = None,
     max_seconds: float | None = None,
@@ -816,7 +1132,7 @@ def explore(
 def explore_all_actions(
     product: Product,
     *,
-    tolerance: float = 1e-12,
+    tolerance: float = DEFAULT_TOLERANCE,
     max_nodes: int = 100_000,
     max_depth: int | None = None,
     max_seconds: float | None = None,
@@ -868,7 +1184,7 @@ def verify_exact(
     policy: Any,
     *,
     epsilon: Any = "optimal",
-    tolerance: float = 1e-12,
+    tolerance: float = DEFAULT_TOLERANCE,
     max_nodes: int = 100_000,
     max_depth: int | None = None,
     max_seconds: float | None = None,
@@ -881,7 +1197,10 @@ def verify_exact(
     ``policy`` is anything :func:`toolkit.policy.as_controller` accepts (``epsilon`` is its
     epsilon rule). The explored graph (:func:`explore`) is solved with the frontier rejecting
     and accepting: ``lower`` and ``upper``; ``value`` is ``lower``, which is the exact value
-    of the explored graph when the frontier is empty (a note says when it is not). With
+    of the explored graph when the frontier is empty (a note says when it is not). Notes
+    also say when beliefs that are not bitwise equal were merged (the bounds are those of
+    the merged graph), when underflow left nodes unexpanded, and when beliefs have support
+    entries below the double range (module docstring). With
     ``compare_max``, the product belief MDP is explored with every action under the same
     budgets (:func:`explore_all_actions`) and the bounds on the best satisfaction
     probability of any policy on it go into ``details["max_over_policies"]``. ``on_graph``,
@@ -900,24 +1219,8 @@ def verify_exact(
     if on_graph is not None:
         on_graph(graph)
     bounds = graph_bounds(graph)
-    kind = "MECs" if graph.nondeterministic else "BSCCs"
-    details: dict[str, Any] = {
-        "graph": "mdp (epsilon-moves resolved by the verifier)" if graph.nondeterministic
-        else "chain",
-        "edges": graph.n_edges,
-        "frontier": int(graph.frontier.sum()),
-        "depth": int(graph.depths.max(initial=0)),
-        "stopped_by": graph.stopped_by,
-        f"{kind.lower()}": bounds.components,
-        f"accepting_{kind.lower()}": bounds.accepting_components,
-        "accepting_component_nodes": bounds.accepting_nodes,
-    }
-    notes: list[str] = []
-    if not graph.complete:
-        notes.append(
-            f"the exploration stopped at {graph.stopped_by} with {int(graph.frontier.sum())} "
-            "unexplored nodes: value is the sound lower bound; raise the budget to tighten "
-            "the bounds")
+    details = _details(graph, bounds)
+    notes = _graph_notes(graph)
     if compare_max:
         full = explore_all_actions(product, progress=progress, **budgets)  # type: ignore[arg-type]
         mb = graph_bounds(full)
@@ -931,7 +1234,7 @@ def verify_exact(
         "max_nodes": max_nodes,
         "max_depth": max_depth,
         "max_seconds": max_seconds,
-        "epsilon": epsilon if isinstance(epsilon, str) else "custom rule",
+        "epsilon": _epsilon_parameter(epsilon, controller),
         "policy": controller.description,
     }
     return VerificationResult(
@@ -946,3 +1249,62 @@ def verify_exact(
         details=details,
         notes=tuple(notes),
     )
+
+
+def _details(graph: BeliefGraph, bounds: GraphBounds) -> dict[str, Any]:
+    """The ``details`` of a result about the policy's explored graph."""
+    kind = "mecs" if graph.nondeterministic else "bsccs"
+    return {
+        "graph": "mdp (epsilon-moves resolved by the verifier)" if graph.nondeterministic
+        else "chain",
+        "edges": graph.n_edges,
+        "frontier": int(graph.frontier.sum()),
+        "depth": int(graph.depths.max(initial=0)),
+        "stopped_by": graph.stopped_by,
+        kind: bounds.components,
+        f"accepting_{kind}": bounds.accepting_components,
+        "accepting_component_nodes": bounds.accepting_nodes,
+        "merged_inexact": graph.merged_inexact,
+        "largest_merge_difference": graph.largest_merge_difference,
+        "flushed_nodes": graph.flushed_nodes,
+        "underflow_frontier": graph.underflow_frontier,
+    }
+
+
+def _epsilon_parameter(epsilon: Any, controller: Controller) -> str:
+    """What ``parameters["epsilon"]`` says: who resolves the epsilon-moves."""
+    if controller.epsilon_by_verifier:
+        return "optimal"
+    if epsilon == "optimal":
+        # The rule was not applied: the policy chooses its own jumps (an object with
+        # act(b, q), a learned policy's controller, a Controller built elsewhere).
+        return "policy"
+    return epsilon if isinstance(epsilon, str) else "custom rule"
+
+
+def _graph_notes(graph: BeliefGraph) -> list[str]:
+    """The notes of a result about what the exploration of ``graph`` left out or merged."""
+    notes: list[str] = []
+    budget_frontier = int(graph.frontier.sum()) - graph.underflow_frontier
+    if budget_frontier > 0:
+        notes.append(
+            f"the exploration stopped at {graph.stopped_by} with {budget_frontier} "
+            "unexplored nodes: value is the sound lower bound; raise the budget to tighten "
+            "the bounds")
+    if graph.underflow_frontier:
+        notes.append(
+            f"{graph.underflow_frontier} nodes are frontier because of underflow: an "
+            "observation of positive probability has a probability below the double range "
+            "there, so its successor cannot be computed (a larger budget does not help)")
+    if graph.merged_inexact:
+        notes.append(
+            f"{graph.merged_inexact} beliefs were merged within relative tolerance "
+            f"{graph.tolerance:g} with a node of the same label and support but not bitwise "
+            f"equal (largest relative difference {graph.largest_merge_difference:.3g}): the "
+            "bounds are those of the merged graph; tolerance=0 merges only identical beliefs")
+    if graph.flushed_nodes:
+        notes.append(
+            f"{graph.flushed_nodes} beliefs have states in their support whose probability "
+            f"is below the smallest normal double ({_TINY:.3g}): their values are 0, "
+            "propositions about the support are decided from the support")
+    return notes

@@ -259,7 +259,7 @@ def test_merging_keeps_one_node_per_belief(tiger_gf) -> None:
     pol = as_controller(lambda b: LISTEN, tiger_gf)
     merged = explore(tiger_gf, pol, max_depth=30)
     exact = explore(tiger_gf, pol, max_depth=30, tolerance=0.0)
-    assert merged.tolerance == 1e-12 and exact.tolerance == 0.0
+    assert merged.tolerance == 1e-15 and exact.tolerance == 0.0
 
     def pairs(g):
         B = g.beliefs.toarray()
@@ -310,7 +310,7 @@ def test_json_fields(grid_product) -> None:
     for k in ("method", "value", "lower", "upper", "confidence", "nodes", "seconds"):
         assert k in d
     assert d["method"] == "exact" and d["confidence"] == 1.0
-    assert d["parameters"]["tolerance"] == 1e-12 and d["parameters"]["max_nodes"] == 100_000
+    assert d["parameters"]["tolerance"] == 1e-15 and d["parameters"]["max_nodes"] == 100_000
     for k in ("frontier", "mecs", "accepting_mecs", "max_over_policies"):
         assert k in d["details"]
     assert "sound bounds" in str(r)
