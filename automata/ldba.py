@@ -121,7 +121,8 @@ class LDBA:
     of :func:`toolkit.policy.as_controller`, which refuses it otherwise). The translator's
     automata are; :func:`automata.hoa.from_hoa` sets it False for imported automata with
     epsilon-edges. Code that builds an LDBA by hand passes ``good_for_mdps=True`` to vouch
-    for it (the default is False; without epsilon-edges it makes no difference). :attr:`trusted_for_optimal` is what the check reads.
+    for it (the default is False; without epsilon-edges it makes no difference).
+    :attr:`trusted_for_optimal` is what the check reads.
     Copies (``copy``, ``dataclasses.replace``) and pickles keep it.
     """
 

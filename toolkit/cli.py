@@ -138,9 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how epsilon-moves are resolved for policies that do not choose them "
                    "(default optimal: P(the belief sequence satisfies F))")
     g = p.add_argument_group("exact analysis")
-    g.add_argument("--tolerance", type=float, default=1e-12,
-                   help="beliefs equal up to this relative tolerance on the same support are "
-                   "merged (default 1e-12)")
+    g.add_argument("--tolerance", type=float, default=1e-15,
+                   help="beliefs with the same label, equal up to this relative tolerance on "
+                   "the same support, are merged (default 1e-15: a few units in the last "
+                   "place; 0 merges only identical beliefs)")
     g.add_argument("--max-nodes", type=int, default=200_000, help="node budget (default 200000)")
     g.add_argument("--max-depth", type=int, default=None, help="depth budget (default none)")
     g.add_argument("--max-seconds", type=float, default=None, help="time budget (default none)")
