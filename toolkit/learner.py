@@ -254,7 +254,7 @@ def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
     greedy policy is drawn to what it does not know yet), non-accepting for the final values.
     With ``proxy``, an unexpanded belief moves to its proxy (the nearest expanded belief) instead.
     Returns ``(mdp, choice_of_pair, pair_of_choice)``."""
-    from verification.mdp import FiniteMDP
+    from toolkit.finite_mdp import FiniteMDP
 
     N = g.n
     P, J, W = arrs[0], arrs[1], arrs[2]
@@ -440,7 +440,7 @@ class _Learner:
     # -- Q_p --------------------------------------------------------------------------------
 
     def update_qp(self) -> None:
-        from verification.mdp import max_buchi, max_reachability
+        from toolkit.finite_mdp import max_buchi, max_reachability
 
         g = self.g
         arrs = self.arrays()
