@@ -6,24 +6,7 @@ alike, so they live below both packages; this module keeps the verifier's name f
 
 from __future__ import annotations
 
-from toolkit.finite_mdp import (
-    FiniteMDP,
-    MDPError,
-    bottom_sccs,
-    chain_buchi_probability,
-    max_buchi,
-    max_reachability,
-    maximal_end_components,
-    reach_probability,
-)
+from toolkit import finite_mdp as _impl
+from toolkit.finite_mdp import *  # noqa: F403  (the same public names)
 
-__all__ = [
-    "FiniteMDP",
-    "MDPError",
-    "bottom_sccs",
-    "chain_buchi_probability",
-    "max_buchi",
-    "max_reachability",
-    "maximal_end_components",
-    "reach_probability",
-]
+__all__ = list(_impl.__all__)
