@@ -62,12 +62,10 @@ def induced_mdp(P: Product, controller: Any, max_nodes: int = 50_000) -> FiniteM
         choices: list[dict[int, float]] = []
         if q == SINK:
             choices.append({i: 1.0})
-        elif controller.act(b, q, m) >= A:  # the policy's own epsilon-move: q only
-            a = controller.act(b, q, m)
+        elif (a := controller.act(b, q, m)) >= A:  # the policy's own epsilon-move: q only
             target = P.ldba.epsilon_edges[a - A][1]
             choices.append({node(b, target, controller.next_memory(m, a, -1)): 1.0})
         else:
-            a = controller.act(b, q, m)
             step = P.ldba.step(q, int(P.letters(b[None, :])[0]))
             q2 = SINK if step is None else int(step)
             succ: dict[int, float] = {}

@@ -314,10 +314,18 @@ class LearnedPolicy:
         units = np.ceil((deficit - NOISE) / (total / self.budget_units))
         return np.where(free, 0.0, np.where(deficit <= self.tau, units, np.inf))
 
-    def safe_actions(self, qp: np.ndarray, q: int, budget: int = 0) -> np.ndarray:
+    def action_costs(self, qp: np.ndarray, q: int) -> np.ndarray:
+        """:meth:`loss_units` over the product actions enabled at ``q`` (``inf`` elsewhere)."""
+        enabled = np.zeros(qp.shape[0], dtype=bool)
+        enabled[list(self.product.enabled_actions(q))] = True
+        return np.where(enabled, self.loss_units(np.where(enabled, qp, np.nan)), np.inf)
+
+    def safe_actions(self, qp: np.ndarray, q: int, budget: int = 0,
+                     costs: np.ndarray | None = None) -> np.ndarray:
         """``A_safe`` as a mask over product actions (never empty among the enabled ones): the
         actions whose ``Q_p`` deficit is rounding noise, or costs at most ``budget`` units of
-        the run's loss budget (see :meth:`controller`)."""
+        the run's loss budget (see :meth:`controller`); ``costs``: :meth:`action_costs`, when
+        the caller has them."""
         enabled = np.zeros(qp.shape[0], dtype=bool)
         enabled[list(self.product.enabled_actions(q))] = True
         known = enabled & ~np.isnan(qp)
@@ -326,7 +334,7 @@ class LearnedPolicy:
         if self.literal_paper_rules:
             safe = known & (qp >= 1.0 - 1e-12)
         else:
-            safe = known & (self.loss_units(np.where(known, qp, np.nan)) <= budget)
+            safe = (self.action_costs(qp, q) if costs is None else costs) <= budget
         return safe if safe.any() else known
 
     def decide(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
@@ -334,17 +342,15 @@ class LearnedPolicy:
         """The product action at ``(b, q)`` and the loss-budget units it uses, with ``budget``
         units left (see :meth:`act`); ``letter`` is ``L(b)`` when the caller knows it."""
         qr, qp, attractor = self.values(b, q, letter)
-        a = self._lexicographic(qr, qp, attractor, q, steps_since_accepting, budget)
         if self.literal_paper_rules or self.unconstrained:
-            return a, 0
-        enabled = np.zeros(qp.shape[0], dtype=bool)
-        enabled[list(self.product.enabled_actions(q))] = True
-        cost = self.loss_units(np.where(enabled, qp, np.nan))[a]
-        return a, int(min(budget, cost)) if np.isfinite(cost) else budget
+            return self._lexicographic(qr, attractor, self.safe_actions(qp, q)), 0
+        costs = self.action_costs(qp, q)
+        a = self._lexicographic(qr, attractor, self.safe_actions(qp, q, budget, costs),
+                                steps_since_accepting)
+        return a, int(min(budget, costs[a])) if np.isfinite(costs[a]) else budget
 
-    def _lexicographic(self, qr: np.ndarray, qp: np.ndarray, attractor: int, q: int,
-                       steps_since_accepting: int, budget: int) -> int:
-        safe = self.safe_actions(qp, q, budget)
+    def _lexicographic(self, qr: np.ndarray, attractor: int, safe: np.ndarray,
+                       steps_since_accepting: int = 0) -> int:
         use_progress = not self.literal_paper_rules and not self.unconstrained
         if use_progress and attractor >= 0 and steps_since_accepting >= self.patience:
             return attractor
@@ -573,9 +579,7 @@ class _Execution:
         if not self.progress:
             return 0
         _, qp, _ = self.policy.values(b, q, self.letter(b, bb))
-        enabled = np.zeros(qp.shape[0], dtype=bool)
-        enabled[list(self.product.enabled_actions(q))] = True
-        units = float(self.policy.loss_units(np.where(enabled, qp, np.nan))[a])
+        units = float(self.policy.action_costs(qp, q)[a])
         return int(min(budget, units)) if math.isfinite(units) else budget
 
     def step(self, q: int, bb: bytes, a: int, o: int) -> tuple[int, bytes]:

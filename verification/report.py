@@ -86,9 +86,9 @@ class PolicyReport:
                f"{ex.upper:.6g}] (exact verification, {ex.nodes} nodes, {state})"]
         mc = self.montecarlo
         if mc is not None:
-            est = mc.details.get("horizon_estimate", mc.value)
-            out.append(f"  Monte Carlo ({mc.runs} runs): {100 * mc.confidence:g}% interval "
-                       f"[{mc.lower:.4g}, {mc.upper:.4g}], estimate {float(est):.4g}")
+            out.append(f"  Monte Carlo ({mc.runs} runs): sound {100 * mc.confidence:g}% "
+                       f"interval [{mc.lower:.4g}, {mc.upper:.4g}], {mc.estimate_kind} "
+                       f"estimate {mc.value:.4g}")
         if self.reward is not None:
             out.append(f"discounted reward of the returned policy: estimate {self.reward}")
         if self.graph_satisfaction is not None:
