@@ -15,7 +15,10 @@ and lark are imported on first use of a name that needs them):
 * automata: :func:`translate` (iLTL to :class:`LDBA`, :mod:`automata.translator`),
   :func:`check_ldba`, :func:`to_hoa` / :func:`from_hoa` (:mod:`automata.hoa`),
   :func:`to_dot` / :func:`to_tikz` / :func:`render` (:mod:`automata.draw`) and
-  :func:`restrict_to_simplex` (:mod:`automata.simplex`).
+  :func:`restrict_to_simplex` (:mod:`automata.simplex`); the automaton analyses (dead and
+  universal states, strongly connected components, step tables) are methods of
+  :class:`automata.ldba.LDBA`, the language-preserving reductions are
+  :mod:`automata.reductions`.
 """
 
 from __future__ import annotations

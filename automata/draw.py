@@ -34,6 +34,7 @@ import graphviz
 
 from automata.ldba import LDBA, LDBAError
 from automata.syntax import to_latex, to_text
+from toolkit.errors import IltlError
 from toolkit.fileio import atomic_write_bytes
 
 __all__ = [
@@ -228,19 +229,36 @@ def to_dot(ldba: LDBA, *, ap_names: bool = True, max_label: int = 60) -> str:
         node_attr={"shape": "circle", "fontname": _FONT, "fontsize": "12"},
         edge_attr={"fontname": _FONT, "fontsize": "11", "arrowsize": "0.7"},
     )
+    _dot_title(g, ldba, full_names if legend else [], max_label)
+    _dot_states(g, ldba)
+    for q, es in enumerate(edges):
+        for t, tok in es:
+            whole = _plain(tok, names)
+            lines = [whole] if len(whole) <= max_label else _wrap_disjuncts(tok, names, max_label)
+            tip = f"{q} → {t}: {_plain(tok, full_names)}"
+            g.edge(str(q), str(t), label=_dot_text(lines), tooltip=_dot_text([tip]))
+    for k, (q, t) in enumerate(ldba.epsilon_edges, start=1):
+        g.edge(
+            str(q), str(t), label=f"ε{k}", style="dashed",
+            tooltip=_dot_text([f"epsilon-jump ε{k}: {q} → {t}"]),
+        )
+    return g.source
+
+
+def _dot_title(g: graphviz.Digraph, ldba: LDBA, legend: Sequence[str], max_label: int) -> None:
+    """The diagram's title: the automaton's name, then ``p{i} = legend[i]`` rows."""
     title_rows: list[str] = []
     if ldba.name:
         title_rows.append(
             f'<tr><td colspan="2"><b>{_html(_shorten(ldba.name, 2 * max(max_label, 40)))}'
             "</b></td></tr>"
         )
-    if legend:
-        for i, text in enumerate(full_names):
-            title_rows.append(
-                f'<tr><td align="right"><font point-size="11">p{i}</font></td>'
-                f'<td align="left"><font point-size="11">= '
-                f"{_html(_shorten(text, 2 * max(max_label, 40)))}</font></td></tr>"
-            )
+    for i, text in enumerate(legend):
+        title_rows.append(
+            f'<tr><td align="right"><font point-size="11">p{i}</font></td>'
+            f'<td align="left"><font point-size="11">= '
+            f"{_html(_shorten(text, 2 * max(max_label, 40)))}</font></td></tr>"
+        )
     if title_rows:
         g.attr(
             label='<<table border="0" cellborder="0" cellspacing="1">'
@@ -248,12 +266,9 @@ def to_dot(ldba: LDBA, *, ap_names: bool = True, max_label: int = 60) -> str:
             + "</table>>"
         )
 
-    def add_state(sub: graphviz.Digraph, q: int) -> None:
-        attrs = {"shape": "doublecircle"} if q in ldba.accepting else {}
-        desc = ldba.state_names[q] if ldba.state_names else ""
-        tip = f"state {q}" + (f": {desc}" if desc else "")
-        sub.node(str(q), label=str(q), tooltip=_dot_text([tip]), **attrs)
 
+def _dot_states(g: graphviz.Digraph, ldba: LDBA) -> None:
+    """The states, in one cluster per component, and the arrow into the initial state."""
     g.node("init", label="", shape="point", style="invis", width="0", height="0")
     components = (
         ("cluster_initial", "initial component", sorted(ldba.initial_component)),
@@ -268,21 +283,11 @@ def to_dot(ldba: LDBA, *, ap_names: bool = True, max_label: int = 60) -> str:
                 fontsize="11",
             )
             for q in states:
-                add_state(sub, q)
+                attrs = {"shape": "doublecircle"} if q in ldba.accepting else {}
+                desc = ldba.state_names[q] if ldba.state_names else ""
+                tip = f"state {q}" + (f": {desc}" if desc else "")
+                sub.node(str(q), label=str(q), tooltip=_dot_text([tip]), **attrs)
     g.edge("init", str(ldba.initial))
-
-    for q, es in enumerate(edges):
-        for t, tok in es:
-            whole = _plain(tok, names)
-            lines = [whole] if len(whole) <= max_label else _wrap_disjuncts(tok, names, max_label)
-            tip = f"{q} → {t}: {_plain(tok, full_names)}"
-            g.edge(str(q), str(t), label=_dot_text(lines), tooltip=_dot_text([tip]))
-    for k, (q, t) in enumerate(ldba.epsilon_edges, start=1):
-        g.edge(
-            str(q), str(t), label=f"ε{k}", style="dashed",
-            tooltip=_dot_text([f"epsilon-jump ε{k}: {q} → {t}"]),
-        )
-    return g.source
 
 
 # -- rendering --------------------------------------------------------------------------------
@@ -411,30 +416,50 @@ def render_bytes(
             "too large to lay out as a readable diagram. Write DOT text instead "
             "(`--format dot`, LDBA.to_dot()) or raise max_states"
         )
+    dot = to_dot(ldba, ap_names=ap_names, max_label=max_label)
+    return render_source(dot, fmt, timeout=timeout,
+                         what=f"the {ldba.n_states}-state automaton")
+
+
+def render_source(dot: str, format: str = "svg", *, timeout: float = 10.0,
+                  what: str = "the graph", error: type[IltlError] = LDBAError) -> bytes:
+    """Lay out and render Graphviz ``dot`` text as ``svg``, ``png`` or ``pdf`` bytes, trying
+    :func:`available_renderers` in turn, each in a child process stopped after ``timeout``.
+
+    The one rendering path of the project: LDBA diagrams, belief graphs
+    (:mod:`verification.graph`) and ``iltl render FILE.gv`` all use it. Failures raise
+    ``error`` with one line that names ``what`` was being drawn.
+
+    >>> render_source("digraph { a -> b }")[:4] in (b"<?xm", b"<svg")  # doctest: +SKIP
+    True
+    """
+    fmt = FORMATS.get(str(format).lower())
+    if fmt not in ("svg", "png", "pdf"):
+        raise error(f"cannot lay out {what} as {format!r}; use svg, png or pdf")
     if not timeout > 0:
-        raise LDBAError(f"timeout must be positive, got {timeout}")
+        raise error(f"timeout must be positive, got {timeout}")
     renderers = available_renderers()
     if not renderers:
-        raise LDBAError(
+        raise error(
             f"cannot render {fmt.upper()}: no Graphviz renderer is available. {_HOW_TO_RENDER}"
         )
-    dot = to_dot(ldba, ap_names=ap_names, max_label=max_label)
     if fmt == "png":
         # 1.5x Graphviz's default 96 dpi: sharp enough for documents and slides.
-        dot = dot.replace("\tgraph [", f"\tgraph [dpi={_PNG_DPI} ", 1)
+        dot = (dot.replace("\tgraph [", f"\tgraph [dpi={_PNG_DPI} ", 1) if "\tgraph [" in dot
+               else re.sub(r"\{", f"{{ graph [dpi={_PNG_DPI}]; ", dot, count=1))
     failures = []
     for backend in renderers:
         try:
             return run_renderer(backend, dot, fmt, timeout)
         except TimeoutError:
-            raise LDBAError(
-                f"rendering the {ldba.n_states}-state automaton as {fmt.upper()} took longer "
-                f"than {timeout:g} s and was stopped; write DOT text instead "
-                "(`--format dot`, LDBA.to_dot()) or allow a larger timeout"
+            raise error(
+                f"rendering {what} as {fmt.upper()} took longer than {timeout:g} s and was "
+                "stopped; write DOT text instead (`--format dot`, to_dot()) or allow a larger "
+                "timeout"
             ) from None
         except RendererFailed as e:
             failures.append(f"{backend}: {e}")
-    raise LDBAError(f"cannot render {fmt.upper()}: {'; '.join(failures)}. {_HOW_TO_RENDER}")
+    raise error(f"cannot render {fmt.upper()}: {'; '.join(failures)}. {_HOW_TO_RENDER}")
 
 
 def render(

@@ -86,7 +86,12 @@ T = TypeVar("T")
 
 
 class Formula:
-    """Base class of iLTL formulas. Combine with ``&``, ``|``, ``^`` (xor) and ``~`` (not)."""
+    """Base class of iLTL formulas. Combine with ``&``, ``|``, ``^`` (xor) and ``~`` (not).
+
+    The node classes are frozen dataclasses. A class that only names a kind of node, with the
+    fields of its (dataclass) base, has no decorator of its own: it inherits the base's
+    ``__init__``, fields and frozen ``__setattr__``.
+    """
 
     _hash: int
     _depth: int
@@ -122,7 +127,11 @@ class Formula:
         """Whether this is an atomic proposition (:class:`Prop` or :class:`Rel`)."""
         return False
 
+    def __post_init__(self) -> None:
+        self._finish()
+
     def _finish(self) -> None:
+        """Check the children and record the hash and depth (after ``__init__``)."""
         kids = self.children
         for k in kids:
             if not isinstance(k, Formula):
@@ -295,14 +304,13 @@ class Rel(Formula):
 
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Not(Formula):
-    """``!phi``: the negated truth value (for a relation, not the relation with ``-f``)."""
-
+class _Unary(Formula):
     arg: Formula
     _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
 
-    def __post_init__(self) -> None:
-        self._finish()
+
+class Not(_Unary):
+    """``!phi``: the negated truth value (for a relation, not the relation with ``-f``)."""
 
 
 def _flatten(cls: type, args: Sequence[Formula]) -> tuple[Formula, ...]:
@@ -315,6 +323,7 @@ def _flatten(cls: type, args: Sequence[Formula]) -> tuple[Formula, ...]:
     return tuple(out)
 
 
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class _NAry(Formula):
     args: tuple[Formula, ...]
 
@@ -323,7 +332,7 @@ class _NAry(Formula):
         return self.args
 
     def with_children(self, children: Sequence[Formula]) -> Formula:
-        return type(self)(tuple(children))  # type: ignore[call-arg]
+        return type(self)(tuple(children))
 
     def __post_init__(self) -> None:
         args = _flatten(type(self), tuple(self.args))
@@ -333,51 +342,31 @@ class _NAry(Formula):
         self._finish()
 
 
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class And(_NAry):
     """``phi1 & phi2 & ...`` (n-ary; nested conjunctions are flattened)."""
 
-    args: tuple[Formula, ...]
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Or(_NAry):
     """``phi1 | phi2 | ...`` (n-ary; nested disjunctions are flattened)."""
 
-    args: tuple[Formula, ...]
 
-
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class _Binary(Formula):
     left: Formula
     right: Formula
     _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
 
-    def __post_init__(self) -> None:
-        self._finish()
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Xor(_Binary):
     """``phi xor psi``."""
 
-    left: Formula
-    right: Formula
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Implies(_Binary):
     """``phi -> psi`` (that is ``!phi | psi``)."""
 
-    left: Formula
-    right: Formula
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Equiv(_Binary):
     """``phi <-> psi``."""
-
-    left: Formula
-    right: Formula
 
 
 # -- temporal operators -------------------------------------------------------------------------
@@ -410,75 +399,51 @@ class _Bounded(Formula):
         self._finish()
 
 
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Next(Formula):
+class Next(_Unary):
     """``X phi``: ``phi`` holds at the next step (``sigma^1 |= phi``)."""
 
-    arg: Formula
-    _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
-
-    def __post_init__(self) -> None:
-        self._finish()
-
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Finally(_Bounded):
+class _BoundedUnary(_Bounded):
+    arg: Formula
+    lo: int = 0
+    hi: int | None = None
+    _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
+
+
+class Finally(_BoundedUnary):
     """``F[lo:hi] phi``: ``phi`` holds at some ``t`` with ``lo <= t <= hi`` (``true U phi``)."""
 
-    arg: Formula
-    lo: int = 0
-    hi: int | None = None
-    _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Globally(_Bounded):
+class Globally(_BoundedUnary):
     """``G[lo:hi] phi``: ``phi`` holds at every ``t`` with ``lo <= t <= hi`` (``!F!phi``)."""
 
-    arg: Formula
-    lo: int = 0
-    hi: int | None = None
-    _child_fields: ClassVar[tuple[str, ...]] = ("arg",)
-
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Until(_Bounded):
+class _BoundedBinary(_Bounded):
+    left: Formula
+    right: Formula
+    lo: int = 0
+    hi: int | None = None
+    _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
+
+
+class Until(_BoundedBinary):
     """``phi U[lo:hi] psi``: some ``t`` in ``[lo, hi]`` has ``psi``, and ``phi`` holds at every
     ``t' < t`` (strictly before ``t``; corrections, section 1)."""
 
-    left: Formula
-    right: Formula
-    lo: int = 0
-    hi: int | None = None
-    _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
-class Release(_Bounded):
+class Release(_BoundedBinary):
     """``phi R[lo:hi] psi`` = ``!(!phi U[lo:hi] !psi)``: every ``t`` in ``[lo, hi]`` has
     ``psi`` unless ``phi`` held at some ``t' < t``."""
 
-    left: Formula
-    right: Formula
-    lo: int = 0
-    hi: int | None = None
-    _child_fields: ClassVar[tuple[str, ...]] = ("left", "right")
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class WeakUntil(_Binary):
     """``phi W psi`` = ``(phi U psi) | G phi``."""
 
-    left: Formula
-    right: Formula
 
-
-@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class StrongRelease(_Binary):
     """``phi M psi`` = ``psi U (phi & psi)``."""
-
-    left: Formula
-    right: Formula
 
 
 TRUE = Const(True)

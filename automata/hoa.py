@@ -12,7 +12,8 @@ and what is read.
   accepting component ``Q_A`` is the set of states from which only deterministic states can
   be reached (it must hold every accepting state), and every edge from the initial component
   ``Q_I`` into ``Q_A`` becomes an epsilon-jump to a state of ``Q_A`` whose letter edges are
-  those edges.
+  those edges. That last step is :func:`ldba_from_buchi`, for any semi-deterministic
+  state-based Büchi automaton given by its edges.
 
 The reader is a tokenizer and a recursive-descent parser of its own: no text is ever given to
 ``eval``. Syntax errors (and errors tied to a place in the text) are
@@ -24,13 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Sequence, Set
 from typing import Any
 
-from automata.ldba import LDBA, Edge, LDBAError, _cyclic_sccs, check_ldba, new_manager
+from automata.ldba import LDBA, Edge, LDBAError, check_ldba, live_states, new_manager, reachable
 from toolkit.errors import IltlError, ParseError
 
-__all__ = ["to_hoa", "from_hoa", "MAX_LABEL_DEPTH", "MAX_IMPLICIT_APS"]
+__all__ = ["to_hoa", "from_hoa", "ldba_from_buchi", "MAX_LABEL_DEPTH", "MAX_IMPLICIT_APS"]
 
 #: Parentheses and negations nest at most this deep in a label or acceptance condition.
 MAX_LABEL_DEPTH = 200
@@ -94,15 +95,7 @@ def to_hoa(ldba: LDBA) -> str:
     det = [_is_deterministic(bdd, es) for es in folded]
     deterministic = all(det)
     # semi-deterministic: every state reachable from an accepting state is deterministic
-    reach = set(ldba.accepting)
-    todo = list(reach)
-    while todo:
-        q = todo.pop()
-        for _, t in folded[q]:
-            if t not in reach:
-                reach.add(t)
-                todo.append(t)
-    semi = all(det[q] for q in reach)
+    semi = all(det[q] for q in reachable([[t for _, t in es] for es in folded], ldba.accepting))
     complete = n > 0 and all(_union(bdd, es) == bdd.true for es in folded)
 
     props = ["trans-labels", "explicit-labels", "state-acc"]
@@ -296,6 +289,30 @@ class _Automaton:
     name: str
 
 
+#: The leaves of a label expression: t / f, an AP index, an @alias.
+_LABEL_LEAVES: dict[str, Callable[[_Tok], Any]] = {
+    "BOOL": lambda t: (t.value,),
+    "INT": lambda t: ("ap", t.value, t),
+    "ANAME": lambda t: ("alias", t.value, t),
+}
+
+#: Headers that may appear more than once.
+_REPEATABLE = frozenset({"Start", "Alias", "properties"})
+
+
+@dataclasses.dataclass
+class _Header:
+    """What the headers said (filled in as they are read)."""
+
+    n_states: int | None = None
+    starts: list[tuple[int, _Tok]] = dataclasses.field(default_factory=list)
+    ap_names: list[tuple[str, _Tok]] | None = None
+    aliases: dict[str, tuple[Any, _Tok]] = dataclasses.field(default_factory=dict)
+    acceptance: tuple[int, Any, _Tok] | None = None
+    acc_name: list[str] | None = None
+    name: str = ""
+
+
 class _Parser:
     def __init__(self, text: str, file: str) -> None:
         self.lexer = _Lexer(text, file)
@@ -339,43 +356,51 @@ class _Parser:
 
     # -- label expressions ------------------------------------------------------------------
 
-    def label_expr(self) -> Any:
-        terms = [self.label_conj()]
-        while self.tok.kind == "|":
+    def _sum_of_products(self, atom: Callable[[], Any]) -> Any:
+        """``atom (& atom)* (| atom (& atom)*)*``, ``&`` binding tighter: one atom, or
+        ``("and", [...])`` and ``("or", [...])`` trees. One function for both levels, so that
+        each nesting level costs few stack frames."""
+        terms = []
+        while True:
+            factors = [atom()]
+            while self.tok.kind == "&":
+                self.advance()
+                factors.append(atom())
+            terms.append(factors[0] if len(factors) == 1 else ("and", factors))
+            if self.tok.kind != "|":
+                return terms[0] if len(terms) == 1 else ("or", terms)
             self.advance()
-            terms.append(self.label_conj())
-        return terms[0] if len(terms) == 1 else ("or", terms)
 
-    def label_conj(self) -> Any:
-        terms = [self.label_atom()]
-        while self.tok.kind == "&":
-            self.advance()
-            terms.append(self.label_atom())
-        return terms[0] if len(terms) == 1 else ("and", terms)
+    def _nest(self) -> None:
+        """Step over a ``!`` or ``(``, one level deeper (the caller steps back out)."""
+        self.depth += 1
+        if self.depth > MAX_LABEL_DEPTH:
+            raise self.error(f"expression nested more than {MAX_LABEL_DEPTH} deep")
+        self.advance()
+
+    def _parenthesised(self, atom: Callable[[], Any]) -> Any:
+        self._nest()
+        out = self._sum_of_products(atom)
+        self.expect(")", "')'")
+        self.depth -= 1
+        return out
+
+    def label_expr(self) -> Any:
+        return self._sum_of_products(self.label_atom)
 
     def label_atom(self) -> Any:
         t = self.tok
-        if t.kind == "BOOL":
+        leaf = _LABEL_LEAVES.get(t.kind)
+        if leaf is not None:
             self.advance()
-            return (t.value,)
-        if t.kind == "INT":
-            self.advance()
-            return ("ap", t.value, t)
-        if t.kind == "ANAME":
-            self.advance()
-            return ("alias", t.value, t)
-        if t.kind in ("!", "("):
-            self.depth += 1
-            if self.depth > MAX_LABEL_DEPTH:
-                raise self.error(f"expression nested more than {MAX_LABEL_DEPTH} deep")
-            self.advance()
-            if t.kind == "!":
-                out: Any = ("not", self.label_atom())
-            else:
-                out = self.label_expr()
-                self.expect(")", "')'")
+            return leaf(t)
+        if t.kind == "!":
+            self._nest()
+            out = ("not", self.label_atom())
             self.depth -= 1
             return out
+        if t.kind == "(":
+            return self._parenthesised(self.label_atom)
         raise self.error(
             f"expected a label expression (t, f, an AP number, an @alias, '!' or '('), "
             f"found {self.describe(t)}"
@@ -384,18 +409,7 @@ class _Parser:
     # -- acceptance conditions --------------------------------------------------------------
 
     def acc_expr(self) -> Any:
-        terms = [self.acc_conj()]
-        while self.tok.kind == "|":
-            self.advance()
-            terms.append(self.acc_conj())
-        return terms[0] if len(terms) == 1 else ("or", terms)
-
-    def acc_conj(self) -> Any:
-        terms = [self.acc_atom()]
-        while self.tok.kind == "&":
-            self.advance()
-            terms.append(self.acc_atom())
-        return terms[0] if len(terms) == 1 else ("and", terms)
+        return self._sum_of_products(self.acc_atom)
 
     def acc_atom(self) -> Any:
         t = self.tok
@@ -403,14 +417,7 @@ class _Parser:
             self.advance()
             return (t.value,)
         if t.kind == "(":
-            self.depth += 1
-            if self.depth > MAX_LABEL_DEPTH:
-                raise self.error(f"expression nested more than {MAX_LABEL_DEPTH} deep")
-            self.advance()
-            out = self.acc_expr()
-            self.expect(")", "')'")
-            self.depth -= 1
-            return out
+            return self._parenthesised(self.acc_atom)
         if t.kind == "IDENT" and t.value in ("Inf", "Fin"):
             self.advance()
             self.expect("(", "'(' after " + t.value)
@@ -427,6 +434,37 @@ class _Parser:
     # -- the automaton ----------------------------------------------------------------------
 
     def automaton(self) -> _Automaton:
+        """The whole automaton: header, ``--BODY--``, states, ``--END--``."""
+        self._version()
+        hd = self._headers()
+        body = self.tok
+        if body.kind != "BODY":
+            raise self.error(f"expected a header or --BODY--, found {self.describe(body)}")
+        self.advance()
+
+        # atomic propositions, aliases, acceptance
+        aps, ap_index = self._atomic_propositions(hd.ap_names or [])
+        n_hoa_aps = len(hd.ap_names or [])
+        bdd = new_manager(len(aps))
+        alias_bdds: dict[str, Any] = {}
+        for aname, (expr, _) in hd.aliases.items():
+            alias_bdds[aname] = self._eval(expr, bdd, ap_index, n_hoa_aps, alias_bdds)
+        accepting_marks = self._acceptance(hd.acceptance, hd.acc_name, body)
+
+        states: dict[int, _State] = {}
+        while self.tok.kind == "HEADER" and self.tok.value == "State":
+            state = self._state(states, bdd, ap_index, n_hoa_aps, alias_bdds)
+            states[state.tok.value] = state
+        end = self.tok
+        if end.kind != "END":
+            raise self.error(f"expected 'State:' or --END--, found {self.describe(end)}")
+        self.advance()
+        if self.tok.kind != "EOF":
+            raise self.error("text after --END--: from_hoa reads a single automaton")
+        n_states, (start, start_tok) = self._state_numbers(hd, states)
+        return _Automaton(n_states, start, start_tok, aps, bdd, accepting_marks, states, hd.name)
+
+    def _version(self) -> None:
         first = self.tok
         if first.kind != "HEADER" or first.value != "HOA":
             raise self.error("expected 'HOA: v1' at the start of the automaton")
@@ -436,61 +474,31 @@ class _Parser:
             raise self.error(f"unsupported HOA version {version.value!r} (this reader reads v1)",
                              version)
 
-        n_states: int | None = None
-        starts: list[tuple[int, _Tok]] = []
-        ap_names: list[tuple[str, _Tok]] | None = None
-        aliases: dict[str, tuple[Any, _Tok]] = {}
-        acceptance: tuple[int, Any, _Tok] | None = None
-        acc_name: list[str] | None = None
-        name = ""
+    def _headers(self) -> _Header:
+        """The headers after ``HOA: v1``, up to ``--BODY--``."""
+        hd = _Header()
         seen: dict[str, _Tok] = {}
-        repeatable = {"Start", "Alias", "properties"}
-
         while self.tok.kind == "HEADER":
             h = self.advance()
             key = h.value
-            if key in seen and key not in repeatable:
+            if key in seen and key not in _REPEATABLE:
                 raise self.error(f"header {key}: appears twice (first at line "
                                  f"{seen[key].line})", h)
             seen[key] = h
             if key == "HOA":
                 raise self.error("'HOA:' may appear only once, at the start", h)
-            elif key == "States":
-                n_states = self.expect("INT", "the number of states").value
-            elif key == "Start":
-                s = self.expect("INT", "an initial state number")
-                if self.tok.kind == "&":
-                    raise self.error("Start: with '&' (a conjunction of initial states) is "
-                                     "universal branching; alternating automata are not "
-                                     "supported")
-                starts.append((s.value, s))
-            elif key == "AP":
-                count = self.expect("INT", "the number of atomic propositions")
-                names: list[tuple[str, _Tok]] = []
-                while self.tok.kind == "STRING":
-                    s = self.advance()
-                    names.append((s.value, s))
-                if len(names) != count.value:
-                    raise self.error(f"AP: declares {count.value} atomic propositions but "
-                                     f"lists {len(names)} names", count)
-                ap_names = names
-            elif key == "Alias":
-                a = self.expect("ANAME", "an alias name (@name)")
-                if a.value in aliases:
-                    raise self.error(f"alias {a.value} is defined twice", a)
-                expr = self.label_expr()
-                self._check_aliases(expr, aliases)
-                aliases[a.value] = (expr, a)
+            if key in ("States", "Start", "AP", "Alias"):
+                self._structure_header(key, hd)
             elif key == "Acceptance":
                 count = self.expect("INT", "the number of acceptance sets")
-                acceptance = (count.value, self.acc_expr(), count)
+                hd.acceptance = (count.value, self.acc_expr(), count)
             elif key == "acc-name":
                 parts = [self.expect("IDENT", "an acceptance name").value]
                 while self.tok.kind in ("IDENT", "INT", "BOOL"):
                     parts.append(str(self.advance().value))
-                acc_name = parts
+                hd.acc_name = parts
             elif key == "name":
-                name = self.expect("STRING", "a double-quoted name").value
+                hd.name = self.expect("STRING", "a double-quoted name").value
             elif key in ("tool", "properties") or key[0].islower():
                 # informative headers: they do not change the automaton's language
                 while self.tok.kind in ("IDENT", "INT", "BOOL", "STRING"):
@@ -499,79 +507,92 @@ class _Parser:
                 raise self.error(
                     f"unsupported header {key}: (a header starting with an upper-case letter "
                     "may change the automaton's meaning, so it cannot be ignored)", h)
-        body = self.tok
-        if body.kind != "BODY":
-            raise self.error(f"expected a header or --BODY--, found {self.describe(body)}")
-        self.advance()
+        return hd
 
-        # -- atomic propositions, aliases, acceptance ---------------------------------------
-        aps, ap_index = self._atomic_propositions(ap_names or [])
-        n_hoa_aps = len(ap_names or [])
-        bdd = new_manager(len(aps))
-        alias_bdds: dict[str, Any] = {}
-        for aname, (expr, _) in aliases.items():
-            alias_bdds[aname] = self._eval(expr, bdd, ap_index, n_hoa_aps, alias_bdds)
-        accepting_marks = self._acceptance(acceptance, acc_name, body)
+    def _structure_header(self, key: str, hd: _Header) -> None:
+        """The value of a ``States:``, ``Start:``, ``AP:`` or ``Alias:`` header."""
+        if key == "States":
+            hd.n_states = self.expect("INT", "the number of states").value
+        elif key == "Start":
+            s = self.expect("INT", "an initial state number")
+            if self.tok.kind == "&":
+                raise self.error("Start: with '&' (a conjunction of initial states) is "
+                                 "universal branching; alternating automata are not "
+                                 "supported")
+            hd.starts.append((s.value, s))
+        elif key == "AP":
+            count = self.expect("INT", "the number of atomic propositions")
+            names: list[tuple[str, _Tok]] = []
+            while self.tok.kind == "STRING":
+                s = self.advance()
+                names.append((s.value, s))
+            if len(names) != count.value:
+                raise self.error(f"AP: declares {count.value} atomic propositions but "
+                                 f"lists {len(names)} names", count)
+            hd.ap_names = names
+        else:
+            a = self.expect("ANAME", "an alias name (@name)")
+            if a.value in hd.aliases:
+                raise self.error(f"alias {a.value} is defined twice", a)
+            expr = self.label_expr()
+            self._check_aliases(expr, hd.aliases)
+            hd.aliases[a.value] = (expr, a)
 
-        # -- body -----------------------------------------------------------------------------
-        states: dict[int, _State] = {}
-        while self.tok.kind == "HEADER" and self.tok.value == "State":
-            st_tok = self.advance()
-            label = None
+    def _state(self, states: dict[int, _State], bdd: Any, ap_index: list[int], n_aps: int,
+               aliases: dict[str, Any]) -> _State:
+        """One ``State:`` of the body with its edges (``states``: those read before)."""
+        st_tok = self.advance()
+        label = None
+        if self.tok.kind == "[":
+            label = self._label(bdd, ap_index, n_aps, aliases)
+        q_tok = self.expect("INT", "a state number")
+        q = q_tok.value
+        if q in states:
+            raise self.error(f"state {q} is defined twice (first at line "
+                             f"{states[q].tok.line})", q_tok)
+        sname = self.advance().value if self.tok.kind == "STRING" else None
+        state = _State(q_tok, sname, self._acc_sig(), label, [])
+        labeled: list[bool] = []
+        while self.tok.kind in ("[", "INT"):
+            guard = None
             if self.tok.kind == "[":
-                label = self._label(bdd, ap_index, n_hoa_aps, alias_bdds)
-            q_tok = self.expect("INT", "a state number")
-            q = q_tok.value
-            if q in states:
-                raise self.error(f"state {q} is defined twice (first at line "
-                                 f"{states[q].tok.line})", q_tok)
-            sname = self.advance().value if self.tok.kind == "STRING" else None
-            marks = self._acc_sig()
-            state = _State(q_tok, sname, marks, label, [])
-            states[q] = state
-            labeled: list[bool] = []
-            while self.tok.kind in ("[", "INT"):
-                guard = None
-                if self.tok.kind == "[":
-                    if label is not None:
-                        raise self.error(f"state {q} has a state label, so its edges may not "
-                                         "have labels")
-                    guard = self._label(bdd, ap_index, n_hoa_aps, alias_bdds)
-                labeled.append(guard is not None)
-                t_tok = self.expect("INT", "the target state of an edge")
-                if self.tok.kind == "&":
-                    raise self.error("an edge to a conjunction of states ('&') is universal "
-                                     "branching; alternating automata are not supported")
-                emarks = self._acc_sig()
-                state.edges.append((guard if guard is not None else label, t_tok.value,
-                                    emarks, t_tok))
-            if labeled and any(labeled) and not all(labeled):
-                raise self.error(f"state {q} mixes labeled and unlabeled edges", st_tok)
-            if labeled and label is None and not any(labeled):
-                self._implicit(state, bdd, n_hoa_aps, ap_index, st_tok)
-        end = self.tok
-        if end.kind != "END":
-            raise self.error(f"expected 'State:' or --END--, found {self.describe(end)}")
-        self.advance()
-        if self.tok.kind != "EOF":
-            raise self.error("text after --END--: from_hoa reads a single automaton")
+                if label is not None:
+                    raise self.error(f"state {q} has a state label, so its edges may not "
+                                     "have labels")
+                guard = self._label(bdd, ap_index, n_aps, aliases)
+            labeled.append(guard is not None)
+            t_tok = self.expect("INT", "the target state of an edge")
+            if self.tok.kind == "&":
+                raise self.error("an edge to a conjunction of states ('&') is universal "
+                                 "branching; alternating automata are not supported")
+            emarks = self._acc_sig()
+            state.edges.append((guard if guard is not None else label, t_tok.value,
+                                emarks, t_tok))
+        if labeled and any(labeled) and not all(labeled):
+            raise self.error(f"state {q} mixes labeled and unlabeled edges", st_tok)
+        if labeled and label is None and not any(labeled):
+            self._implicit(state, bdd, n_aps, ap_index, st_tok)
+        return state
 
-        # -- states ---------------------------------------------------------------------------
+    def _state_numbers(self, hd: _Header, states: dict[int, _State]
+                       ) -> tuple[int, tuple[int | None, _Tok | None]]:
+        """``States:`` (or the number of states used) and the initial state with its token,
+        checking that every state named exists and that there is at most one initial one."""
+        n_states = hd.n_states
         used: list[tuple[int, _Tok]] = [(q, s.tok) for q, s in states.items()]
         used += [(t, tok) for s in states.values() for (_, t, _, tok) in s.edges]
-        used += starts
+        used += hd.starts
         if n_states is None:
             n_states = 1 + max((q for q, _ in used), default=-1)
         for q, tok in used:
             if q >= n_states:
                 raise self.error(f"state {q} does not exist (States: {n_states}, so states "
                                  f"are 0..{n_states - 1})", tok)
-        distinct = sorted({s for s, _ in starts})
+        distinct = sorted({s for s, _ in hd.starts})
         if len(distinct) > 1:
             raise self.error(f"{len(distinct)} initial states ({', '.join(map(str, distinct))}); "
-                             "an LDBA has exactly one initial state", starts[1][1])
-        start, start_tok = (starts[0] if starts else (None, None))
-        return _Automaton(n_states, start, start_tok, aps, bdd, accepting_marks, states, name)
+                             "an LDBA has exactly one initial state", hd.starts[1][1])
+        return n_states, (hd.starts[0] if hd.starts else (None, None))
 
     def _label(self, bdd: Any, ap_index: list[int], n_aps: int, aliases: dict[str, Any]) -> Any:
         self.advance()  # "["
@@ -630,10 +651,8 @@ class _Parser:
     def _eval(self, expr: Any, bdd: Any, ap_index: list[int], n_aps: int,
               aliases: dict[str, Any]) -> Any:
         kind = expr[0]
-        if kind == "t":
-            return bdd.true
-        if kind == "f":
-            return bdd.false
+        if kind in ("t", "f"):
+            return bdd.true if kind == "t" else bdd.false
         if kind == "ap":
             i = expr[1]
             if i >= n_aps:
@@ -776,13 +795,45 @@ def _letter_text(bdd: Any, guard: Any, aps: Sequence[Any]) -> str:
     return "{" + ", ".join(true) + "}"
 
 
+_Node = tuple[int, bool]  # a HOA state, and whether it is its accepting copy
+
+
 def _build(aut: _Automaton, file: str) -> LDBA:
-    bdd = aut.bdd
+    """The LDBA of a parsed automaton: acceptance made state-based, states that are
+    unreachable or cannot reach an accepting cycle dropped, then :func:`ldba_from_buchi`."""
     aps = tuple(aut.aps)
     if aut.start is None:
         # no initial state: the empty language (as the translator writes it)
-        return LDBA(aps, 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",), aut.name)
+        return LDBA.empty(aps, aut.bdd, aut.name)
+    init: _Node = (aut.start, False)
+    succ, accepting = _state_based(aut, init)
+    good = live_states(succ, accepting)  # every node is reachable from init
+    if init not in good:
+        return LDBA.empty(aps, aut.bdd, aut.name)
+    nodes = sorted(good)
+    num = {v: i for i, v in enumerate(nodes)}
+    names = []
+    for q, flag in nodes:
+        st = aut.states.get(q)
+        base = st.name if st is not None and st.name is not None else str(q)
+        names.append(base + " [accepting copy]" if flag else base)
+    return ldba_from_buchi(
+        aps, aut.bdd, num[init],
+        [[(g, num[w]) for w, g in succ[v].items() if w in good] for v in nodes],
+        {num[v] for v in accepting if v in good},
+        names=names, name=aut.name, file=file,
+        labels=[f"state {q}" + (" (its copy entered by accepting edges)" if flag else "")
+                for q, flag in nodes],
+    )
 
+
+def _state_based(aut: _Automaton, init: _Node) -> tuple[dict[_Node, dict[_Node, Any]],
+                                                         set[_Node]]:
+    """Transition-based acceptance made state-based, on the part reachable from ``init``:
+    the successors of each node (target -> guard, parallel edges or-ed) and the accepting
+    nodes. A state all of whose edges accept is an accepting state; the target of another
+    accepting edge gets an accepting copy (flag True) with the same edges."""
+    bdd = aut.bdd
     # HOA state -> (guard, target, accepting edge?) list
     # (states that the body does not list have no edges)
     trans: dict[int, list[tuple[Any, int, bool]]] = {
@@ -790,171 +841,155 @@ def _build(aut: _Automaton, file: str) -> LDBA:
             if g != bdd.false]
         for q, st in aut.states.items()
     }
-    # a state all of whose edges accept is an accepting state; the target of another
-    # accepting edge gets an accepting copy (flag True) with the same edges
     all_acc = {q: bool(es) and all(a for _, _, a in es) for q, es in trans.items()}
-
-    Node = tuple[int, bool]
-    init: Node = (aut.start, False)
-    succ: dict[Node, dict[Node, Any]] = {}
+    succ: dict[_Node, dict[_Node, Any]] = {}
     todo = [init]
     while todo:
         node = todo.pop()
         if node in succ:
             continue
         q, _ = node
-        out: dict[Node, Any] = {}
+        out: dict[_Node, Any] = {}
         for g, t, acc in trans.get(q, []):
             m = (t, acc and not all_acc[q] and not all_acc.get(t, False))
             out[m] = out[m] | g if m in out else g
             if m not in succ:
                 todo.append(m)
         succ[node] = out
+    return succ, {v for v in succ if all_acc.get(v[0], False) or v[1]}
 
-    def accepting(node: Node) -> bool:
-        return all_acc.get(node[0], False) or node[1]
 
-    # keep the states that can reach an accepting cycle (and the initial state)
-    good: set[Node] = set()
-    for comp in _cyclic_sccs({v: list(out) for v, out in succ.items()}):
-        if any(accepting(v) for v in comp):
-            good.update(comp)
-    pred: dict[Node, list[Node]] = {v: [] for v in succ}
-    for v, out in succ.items():
-        for w in out:
-            pred[w].append(v)
-    todo = list(good)
-    while todo:
-        w = todo.pop()
-        for v in pred[w]:
-            if v not in good:
-                good.add(v)
-                todo.append(v)
-    if init not in good:
-        return LDBA(aps, 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",), aut.name)
+def ldba_from_buchi(aps: Sequence[Any], bdd: Any, initial: int,
+                    edges: Sequence[Sequence[tuple[Any, int]]], accepting: Set[int], *,
+                    names: Sequence[str] = (), name: str = "", file: str = "",
+                    labels: Sequence[str] | None = None) -> LDBA:
+    """The LDBA of a semi-deterministic state-based Büchi automaton without epsilon-edges.
 
-    nodes = sorted(good)
-    num = {v: i for i, v in enumerate(nodes)}
-    edges: list[list[tuple[Any, int]]] = [
-        [(g, num[w]) for w, g in succ[v].items() if w in good] for v in nodes
-    ]
-    acc_states = {num[v] for v in nodes if accepting(v)}
+    ``edges[q]`` lists ``(guard, target)`` (BDDs of ``bdd`` over the letter variables of
+    :func:`automata.ldba.new_manager`), ``accepting`` the Büchi states. The accepting component
+    ``Q_A`` is the largest successor-closed deterministic set (the states from which no
+    nondeterministic state is reachable); it must hold the accepting states. Each state of the
+    rest, ``Q_I``, keeps its edges within ``Q_I`` (they must be deterministic) and gets one
+    epsilon-jump per group of its edges into ``Q_A`` with disjoint guards, to a ``Q_A`` state
+    with exactly those edges: an existing one, else a fresh non-accepting state (named
+    ``eps0``, ``eps1``, ...), shared between states that need the same one. This undoes the
+    folding of :func:`to_hoa`; :func:`from_hoa` builds its result so.
 
-    def describe(i: int) -> str:
-        q, flag = nodes[i]
-        return f"state {q}" + (" (its copy entered by accepting edges)" if flag else "")
+    ``names`` become the state names; ``labels[q]`` is how errors name state ``q`` (default
+    ``state q``), after ``file``. Raises :class:`LDBAError` ("not semi-deterministic", "not
+    limit-deterministic") when there is no such LDBA.
+    """
+    n = len(edges)
+    where = f"{file}: " if file else ""
+    text = list(labels) if labels is not None else [f"state {i}" for i in range(n)]
+    nondet = {i: bad for i in range(n) if (bad := _overlap(bdd, edges[i])) is not None}
+    qa = _deterministic_part(edges, nondet, accepting, text, where, bdd, aps)
+    # Q_I: the rest; its letter edges within Q_I must be deterministic, its edges into Q_A
+    # become epsilon-jumps to Q_A states carrying them (the inverse of to_hoa's folding)
+    by_edges: dict[frozenset[tuple[int, int]], int] = {}
+    for i in sorted(qa):
+        by_edges.setdefault(_edge_key(edges[i]), i)
+    fresh: list[list[tuple[Any, int]]] = []
+    new_edges: list[Sequence[tuple[Any, int]]] = []
+    epsilon: list[list[int]] = []
+    for i in range(n):
+        if i in qa:
+            new_edges.append(edges[i])
+            epsilon.append([])
+            continue
+        inner = [(g, t) for g, t in edges[i] if t not in qa]
+        bad = _overlap(bdd, inner)
+        if bad is not None:
+            t1, t2, both = bad
+            raise LDBAError(
+                f"{where}not limit-deterministic: {text[i]} has overlapping edges to "
+                f"{text[t1]} and {text[t2]} (on letter {_letter_text(bdd, both, aps)}), "
+                "and all three can reach nondeterministic states; outside the deterministic "
+                "accepting part an LDBA may branch only by epsilon-jumps into it")
+        eps: list[int] = []
+        for grp in _disjoint_groups(bdd, [(g, t) for g, t in edges[i] if t in qa]):
+            gk = _edge_key(grp)
+            if gk not in by_edges:
+                by_edges[gk] = n + len(fresh)
+                fresh.append(grp)
+            if by_edges[gk] not in eps:
+                eps.append(by_edges[gk])
+        new_edges.append(inner)
+        epsilon.append(eps)
+    new_edges += fresh
+    epsilon += [[] for _ in fresh]
+    ldba = LDBA(
+        aps=tuple(aps),
+        initial=initial,
+        edges=tuple(tuple(Edge(g, t) for g, t in es) for es in new_edges),
+        epsilon=tuple(tuple(e) for e in epsilon),
+        accepting=frozenset(accepting),
+        initial_component=frozenset(set(range(n)) - qa),
+        bdd=bdd,
+        state_names=(*names, *(f"eps{k}" for k in range(len(fresh)))) if names else (),
+        name=name,
+    )
+    check_ldba(ldba)
+    return ldba
 
-    def overlap(i: int, es: Sequence[tuple[Any, int]]) -> tuple[int, int, Any] | None:
-        for a in range(len(es)):
-            for b in range(a):
-                both = es[a][0] & es[b][0]
-                if both != bdd.false:
-                    return es[b][1], es[a][1], both
-        return None
 
-    # Q_A: the states from which only deterministic states are reachable (the largest
-    # successor-closed deterministic set); it must contain the accepting states
-    nondet = {i: bad for i in range(len(nodes)) if (bad := overlap(i, edges[i])) is not None}
-    back: list[list[int]] = [[] for _ in nodes]
+def _overlap(bdd: Any, es: Sequence[tuple[Any, int]]) -> tuple[int, int, Any] | None:
+    """The first two edges with overlapping guards: their targets and the common letters."""
+    for a in range(len(es)):
+        for b in range(a):
+            both = es[a][0] & es[b][0]
+            if both != bdd.false:
+                return es[b][1], es[a][1], both
+    return None
+
+
+def _edge_key(es: Sequence[tuple[Any, int]]) -> frozenset[tuple[int, int]]:
+    return frozenset((int(g), t) for g, t in es)
+
+
+def _disjoint_groups(bdd: Any, es: Sequence[tuple[Any, int]]) -> list[list[tuple[Any, int]]]:
+    """``es`` split greedily, in order, into groups whose guards are pairwise disjoint."""
+    groups: list[list[tuple[Any, int]]] = []
+    unions: list[Any] = []
+    for g, t in es:
+        for k, u in enumerate(unions):
+            if (u & g) == bdd.false:
+                groups[k].append((g, t))
+                unions[k] = u | g
+                break
+        else:
+            groups.append([(g, t)])
+            unions.append(g)
+    return groups
+
+
+def _deterministic_part(edges: Sequence[Sequence[tuple[Any, int]]],
+                        nondet: dict[int, tuple[int, int, Any]], accepting: Set[int],
+                        text: Sequence[str], where: str, bdd: Any, aps: Sequence[Any]
+                        ) -> set[int]:
+    """``Q_A``: the states from which no state of ``nondet`` is reachable (the largest
+    successor-closed deterministic set). Raises :class:`LDBAError` naming the first
+    nondeterministic state reachable from an accepting state outside it."""
+    back: list[list[int]] = [[] for _ in edges]
     for i, es in enumerate(edges):
         for _, t in es:
             back[t].append(i)
-    reaches_nondet = set(nondet)
-    todo_i = list(nondet)
-    while todo_i:
-        t = todo_i.pop()
-        for i in back[t]:
-            if i not in reaches_nondet:
-                reaches_nondet.add(i)
-                todo_i.append(i)
-    qa = set(range(len(nodes))) - reaches_nondet
-    where = f"{file}: " if file else ""
-    for a in sorted(acc_states - qa):
-        # the first nondeterministic state reachable from the accepting state a
+    qa = set(range(len(edges))) - reachable(back, nondet)
+    for a in sorted(accepting - qa):
+        # breadth first, so the error names the nearest nondeterministic state
         seen_i, frontier = {a}, [a]
         while frontier:
             i = frontier.pop(0)
             if i in nondet:
                 t1, t2, both = nondet[i]
-                via = "" if i == a else f" and is reachable from the accepting {describe(a)}"
+                via = "" if i == a else f" and is reachable from the accepting {text[a]}"
                 raise LDBAError(
-                    f"{where}not semi-deterministic: {describe(i)} has overlapping edges to "
-                    f"{describe(t1)} and {describe(t2)} (on letter "
+                    f"{where}not semi-deterministic: {text[i]} has overlapping edges to "
+                    f"{text[t1]} and {text[t2]} (on letter "
                     f"{_letter_text(bdd, both, aps)}){via}; states reachable from accepting "
                     "states must be deterministic")
             for _, t in edges[i]:
                 if t not in seen_i:
                     seen_i.add(t)
                     frontier.append(t)
-
-    # Q_I: the rest; its letter edges within Q_I must be deterministic, its edges into Q_A
-    # become epsilon-jumps to Q_A states carrying them (the inverse of to_hoa's folding)
-    def key(es: Sequence[tuple[Any, int]]) -> frozenset[tuple[int, int]]:
-        return frozenset((int(g), t) for g, t in es)
-
-    by_edges: dict[frozenset[tuple[int, int]], int] = {}
-    for i in sorted(qa):
-        by_edges.setdefault(key(edges[i]), i)
-    fresh: list[list[tuple[Any, int]]] = []
-    new_edges: list[list[tuple[Any, int]]] = []
-    epsilon: list[list[int]] = []
-    for i in range(len(nodes)):
-        if i in qa:
-            new_edges.append(edges[i])
-            epsilon.append([])
-            continue
-        inner = [(g, t) for g, t in edges[i] if t not in qa]
-        bad = overlap(i, inner)
-        if bad is not None:
-            t1, t2, both = bad
-            raise LDBAError(
-                f"{where}not limit-deterministic: {describe(i)} has overlapping edges to "
-                f"{describe(t1)} and {describe(t2)} (on letter {_letter_text(bdd, both, aps)}), "
-                "and all three can reach nondeterministic states; outside the deterministic "
-                "accepting part an LDBA may branch only by epsilon-jumps into it")
-        groups: list[list[tuple[Any, int]]] = []
-        unions: list[Any] = []
-        for g, t in edges[i]:
-            if t not in qa:
-                continue
-            for k, u in enumerate(unions):
-                if (u & g) == bdd.false:
-                    groups[k].append((g, t))
-                    unions[k] = u | g
-                    break
-            else:
-                groups.append([(g, t)])
-                unions.append(g)
-        eps: list[int] = []
-        for grp in groups:
-            gk = key(grp)
-            if gk not in by_edges:
-                by_edges[gk] = len(nodes) + len(fresh)
-                fresh.append(grp)
-            if by_edges[gk] not in eps:
-                eps.append(by_edges[gk])
-        new_edges.append(inner)
-        epsilon.append(eps)
-    for grp in fresh:
-        new_edges.append(grp)
-        epsilon.append([])
-
-    names = []
-    for q, flag in nodes:
-        st = aut.states.get(q)
-        base = st.name if st is not None and st.name is not None else str(q)
-        names.append(base + " [accepting copy]" if flag else base)
-    names += [f"eps{k}" for k in range(len(fresh))]
-    ldba = LDBA(
-        aps=aps,
-        initial=num[init],
-        edges=tuple(tuple(Edge(g, t) for g, t in es) for es in new_edges),
-        epsilon=tuple(tuple(e) for e in epsilon),
-        accepting=frozenset(acc_states),
-        initial_component=frozenset(set(range(len(nodes))) - qa),
-        bdd=bdd,
-        state_names=tuple(names),
-        name=aut.name,
-    )
-    check_ldba(ldba)
-    return ldba
+    return qa

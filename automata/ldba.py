@@ -30,22 +30,39 @@ automata with epsilon-edges as not known to be (``assume_good_for_mdps=True`` ov
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Container, Iterable, Iterator, Mapping, Sequence
 from functools import cached_property
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 
-from automata.propositions import FormulaError
+from toolkit.errors import LDBAError
 
-__all__ = ["LDBA", "Edge", "LDBAError", "check_ldba", "guard_cubes", "new_manager"]
+__all__ = [
+    "LDBA",
+    "MAX_TABLE_APS",
+    "MAX_TABLE_CELLS",
+    "SCCs",
+    "Edge",
+    "LDBAError",
+    "check_ldba",
+    "guard_cubes",
+    "live_states",
+    "new_manager",
+    "reachable",
+    "strongly_connected_components",
+]
+
+#: :meth:`LDBA.step_table` tabulates at most this many atomic propositions (2**16 letters) ...
+MAX_TABLE_APS = 16
+#: ... and, by default, at most this many entries (states times letters: 32 MiB of int64).
+MAX_TABLE_CELLS = 1 << 22
+
+#: Successor lists: indexed by the nodes ``0 .. n-1``, or a mapping from every node to them.
+Successors: TypeAlias = Sequence[Collection[Any]] | Mapping[Any, Collection[Any]]
 
 
 _QUIET: list[type] = []
-
-
-class LDBAError(FormulaError):
-    """An automaton that is not a valid LDBA, or an operation it does not support."""
 
 
 def _quiet_class() -> type:
@@ -137,18 +154,30 @@ class LDBA:
     name: str = ""
     good_for_mdps: bool = False
 
+    @classmethod
+    def empty(cls, aps: Sequence[Any], bdd: Any, name: str = "", *,
+              good_for_mdps: bool = False) -> LDBA:
+        """The automaton of the empty language: one state ``ff``, no edges (how the translator
+        writes an unsatisfiable formula and :func:`automata.hoa.from_hoa` an automaton that
+        accepts nothing)."""
+        return cls(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",), name,
+                   good_for_mdps)
+
     # -- structure ------------------------------------------------------------------------------
 
     @property
     def n_states(self) -> int:
+        """The number of states ``n``; they are ``0 .. n-1``."""
         return len(self.edges)
 
     @property
     def n_aps(self) -> int:
+        """The number of atomic propositions: letters are ``0 .. 2**n_aps - 1``."""
         return len(self.aps)
 
     @property
     def accepting_component(self) -> frozenset[int]:
+        """``Q_A``: the states outside the initial component."""
         return frozenset(range(self.n_states)) - self.initial_component
 
     @property
@@ -171,15 +200,18 @@ class LDBA:
         return self.state_names[q] if self.state_names else str(q)
 
     @cached_property
-    def _cubes(self) -> list[list[tuple[int, int, int]]]:
-        return [
-            [(m, v, e.target) for e in es for (m, v) in guard_cubes(self.bdd, e.guard, self.n_aps)]
+    def cubes(self) -> tuple[tuple[tuple[int, int, int], ...], ...]:
+        """``cubes[q]`` lists ``(mask, value, target)``: letter ``x`` goes from ``q`` to
+        ``target`` when ``x & mask == value`` (the guards' :func:`guard_cubes`, edge by edge)."""
+        return tuple(
+            tuple((m, v, e.target) for e in es
+                  for (m, v) in guard_cubes(self.bdd, e.guard, self.n_aps))
             for es in self.edges
-        ]
+        )
 
     def step(self, q: int, letter: int) -> int | None:
         """The successor of ``q`` on ``letter`` (None: the implicit rejecting sink)."""
-        for mask, value, target in self._cubes[q]:
+        for mask, value, target in self.cubes[q]:
             if letter & mask == value:
                 return target
         return None
@@ -193,10 +225,135 @@ class LDBA:
             sel = states == q
             lq = letters[sel]
             res = np.full(lq.shape, -1, dtype=np.int64)
-            for mask, value, target in self._cubes[int(q)]:
+            for mask, value, target in self.cubes[int(q)]:
                 res[(lq & mask) == value] = target
             out[sel] = res
         return out
+
+    # -- analyses (cached: the automaton is immutable) ---------------------------------------
+    #
+    # The state graph has an edge q -> t for each letter edge with a satisfiable guard and each
+    # epsilon-edge. Cached values live in the instance's __dict__: pickles and copies, which
+    # go through __reduce__ and dataclasses.replace, do not carry them.
+
+    @cached_property
+    def _memo(self) -> dict[Any, Any]:
+        return {}
+
+    def successor_lists(self, *, epsilon: bool = True,
+                        letter: int | None = None) -> tuple[tuple[int, ...], ...]:
+        """``successor_lists()[q]``: the successors of ``q`` in the state graph, ascending.
+
+        ``epsilon=False`` leaves out the epsilon-edges; ``letter`` keeps, of the letter edges,
+        only the one that ``letter`` takes (the graph of the constant word ``letter^omega``).
+        """
+        key = ("succ", epsilon, letter)
+        hit = self._memo.get(key)
+        if hit is None:
+            if letter is None:
+                letters = [{e.target for e in es if e.guard != self.bdd.false}
+                           for es in self.edges]
+            else:
+                n = self.n_states
+                step = self.step_batch(np.arange(n), np.full(n, letter))  # as step_table
+                letters = [set() if t < 0 else {int(t)} for t in step]
+            hit = self._memo[key] = tuple(
+                tuple(sorted(ts | set(self.epsilon[q]) if epsilon else ts))
+                for q, ts in enumerate(letters))
+        return hit
+
+    @cached_property
+    def sccs(self) -> SCCs:
+        """The strongly connected components of the state graph and its condensation."""
+        return SCCs.of(self.successor_lists())
+
+    def dead_states(self, *, epsilon: bool = True, letter: int | None = None) -> frozenset[int]:
+        """The states from which no accepting cycle is reachable: no run from there accepts.
+
+        The graph is :meth:`successor_lists` with the same arguments: ``epsilon=False`` for
+        the runs that take no more epsilon-edges, ``letter`` for the constant word
+        ``letter^omega``. Translated and imported automata have no dead state (their
+        reductions drop them) but the one state of the empty language.
+        """
+        key = ("dead", epsilon, letter)
+        hit = self._memo.get(key)
+        if hit is None:
+            if epsilon and letter is None:
+                live = self.sccs.live(self.accepting)
+            else:
+                live = frozenset(live_states(self.successor_lists(
+                    epsilon=epsilon, letter=letter), self.accepting))
+            hit = self._memo[key] = frozenset(range(self.n_states)) - live
+        return hit
+
+    @cached_property
+    def complete_states(self) -> frozenset[int]:
+        """The states whose guards cover every letter (no letter falls to the sink)."""
+        bdd = self.bdd
+        out = set()
+        for q, es in enumerate(self.edges):
+            cover = bdd.false
+            for e in es:
+                cover |= e.guard
+            if cover == bdd.true:
+                out.add(q)
+        return frozenset(out)
+
+    @cached_property
+    def universal_states(self) -> frozenset[int]:
+        """The states from which every run accepts, whatever the letters.
+
+        The greatest set of accepting, complete states without epsilon-edges whose letter
+        edges (with satisfiable guards) stay in the set: from there every step visits an
+        accepting state. Equivalently, the states all of whose reachable states are accepting,
+        complete and without epsilon-edges. (Accepting states of an LDBA have no
+        epsilon-edges, so there these are also the states all of whose reachable states are
+        accepting and complete.)
+        """
+        base = {q for q in self.accepting & self.complete_states if not self.epsilon[q]}
+        return self.sccs.closed(base)
+
+    def step_table(self, *, max_aps: int = MAX_TABLE_APS,
+                   max_cells: int | None = MAX_TABLE_CELLS) -> np.ndarray | None:
+        """The letter transition function as a read-only ``(n_states, 2**n_aps)`` int64 array:
+        ``step_table()[q, x]`` is the successor of ``q`` on letter ``x``, ``-1`` the rejecting
+        sink (what :meth:`step_batch` gives). None when there are more than ``max_aps``
+        propositions or more than ``max_cells`` entries (``max_cells=None``: no bound).
+        """
+        n_letters = 1 << self.n_aps
+        if self.n_aps > max_aps or (max_cells is not None
+                                     and self.n_states * n_letters > max_cells):
+            return None
+        table = self._memo.get("table")
+        if table is None:
+            letters = np.arange(n_letters, dtype=np.int64)
+            table = np.full((self.n_states, n_letters), -1, dtype=np.int64)
+            for q, cubes in enumerate(self.cubes):
+                for mask, value, target in cubes:  # as step_batch: a later cube wins
+                    table[q, (letters & mask) == value] = target
+            table.setflags(write=False)
+            self._memo["table"] = table
+        return table
+
+    @cached_property
+    def epsilon_matrix(self) -> np.ndarray:
+        """The epsilon-edges as a read-only ``(n_states, n_states)`` boolean adjacency matrix."""
+        m = np.zeros((self.n_states, self.n_states), dtype=bool)
+        for q, t in self.epsilon_edges:
+            m[q, t] = True
+        m.setflags(write=False)
+        return m
+
+    @cached_property
+    def epsilon_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(sources, targets)``: read-only int64 arrays, ``epsilon_edges[k]`` is
+        ``(sources[k], targets[k])`` (product action ``A + k``)."""
+        pairs = self.epsilon_edges
+        src = np.array([q for q, _ in pairs], dtype=np.int64)
+        tgt = np.array([t for _, t in pairs], dtype=np.int64)
+        src.setflags(write=False)
+        tgt.setflags(write=False)
+        return src, tgt
 
     def guard_text(self, guard: Any, names: Sequence[str] | None = None) -> str:
         """A guard as a short Boolean formula over AP names (default: their indices)."""
@@ -233,9 +390,7 @@ class LDBA:
                 if m not in seen:
                     seen.add(m)
                     todo.append(m)
-        return any(
-            any(q in self.accepting for q, _ in comp) for comp in _cyclic_sccs(succ)
-        )
+        return (self.initial, 0) in live_states(succ, {v for v in succ if v[0] in self.accepting})
 
     # -- output --------------------------------------------------------------------------------
 
@@ -399,14 +554,29 @@ def _guard_text(bdd: Any, guard: Any, n_aps: int, names: Sequence[str] | None) -
     return pos_text
 
 
-def _cyclic_sccs(succ: dict[Any, list[Any]]) -> Iterable[list[Any]]:
-    """Strongly connected components that contain a cycle (iterative Tarjan)."""
+# -- graph analyses --------------------------------------------------------------------------------
+#
+# Graphs are successor lists: a sequence indexed by the nodes 0 .. n-1, or a mapping from every
+# node (any hashable) to its successors. The LDBA's analyses below, the reductions
+# (:mod:`automata.reductions`) and the HOA reader all use these.
+
+
+def _nodes(succ: Successors) -> Iterable[Any]:
+    return succ.keys() if isinstance(succ, Mapping) else range(len(succ))
+
+
+def strongly_connected_components(succ: Successors) -> Iterator[list[Any]]:
+    """The strongly connected components of ``succ`` (iterative Tarjan).
+
+    They come in reverse topological order: a component comes after every component it
+    reaches, so a pass over them in this order sees a component's successors first.
+    """
     index: dict[Any, int] = {}
     low: dict[Any, int] = {}
     on: set[Any] = set()
     stack: list[Any] = []
     counter = 0
-    for root in succ:
+    for root in _nodes(succ):
         if root in index:
             continue
         work = [(root, iter(succ[root]))]
@@ -442,8 +612,86 @@ def _cyclic_sccs(succ: dict[Any, list[Any]]) -> Iterable[list[Any]]:
                     comp.append(w)
                     if w == v:
                         break
-                if len(comp) > 1 or v in succ[v]:
-                    yield comp
+                yield comp
+
+
+def _is_cyclic(comp: Sequence[Any], succ: Successors) -> bool:
+    """Whether a strongly connected component holds a cycle: two members, or a self-loop."""
+    return len(comp) > 1 or comp[0] in succ[comp[0]]
+
+
+def reachable(succ: Successors, sources: Iterable[Any]) -> set[Any]:
+    """The nodes reachable from ``sources`` in ``succ`` (the sources included)."""
+    seen = set(sources)
+    todo = list(seen)
+    while todo:
+        v = todo.pop()
+        for w in succ[v]:
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def live_states(succ: Successors, accepting: Container[Any]) -> set[Any]:
+    """The nodes of ``succ`` with a path to a cycle through an ``accepting`` node.
+
+    These are the states from which some run can be Büchi-accepting; the others are *dead*.
+    One pass over the strongly connected components in reverse topological order: a component
+    is live when it is cyclic and holds an accepting node, or when an edge leaves it for a
+    live component.
+    """
+    live: set[Any] = set()
+    for comp in strongly_connected_components(succ):
+        if (_is_cyclic(comp, succ) and any(v in accepting for v in comp)) or any(
+                w in live for v in comp for w in succ[v]):
+            live.update(comp)
+    return live
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SCCs:
+    """The strongly connected components of a graph on the nodes ``0 .. n-1``, condensed.
+
+    ``components[c]`` lists the members of component ``c`` (ascending). Components are numbered
+    in reverse topological order (Tarjan's): every edge between two components goes from the
+    higher number to the lower one. ``component_of[v]`` is the component of node ``v``,
+    ``cyclic[c]`` whether ``c`` holds a cycle (two members or a self-loop), and
+    ``successors[c]`` the other components that edges from ``c`` enter: the condensation, a DAG.
+    """
+
+    components: tuple[tuple[int, ...], ...]
+    component_of: tuple[int, ...]
+    cyclic: tuple[bool, ...]
+    successors: tuple[tuple[int, ...], ...]
+
+    @classmethod
+    def of(cls, succ: Sequence[Sequence[int]]) -> SCCs:
+        """The components of the graph with successor lists ``succ``."""
+        comps = [tuple(sorted(c)) for c in strongly_connected_components(succ)]
+        of = [0] * len(succ)
+        for c, members in enumerate(comps):
+            for v in members:
+                of[v] = c
+        nxt = tuple(tuple(sorted({of[w] for v in m for w in succ[v]} - {c}))
+                    for c, m in enumerate(comps))
+        return cls(tuple(comps), tuple(of), tuple(_is_cyclic(m, succ) for m in comps), nxt)
+
+    def closed(self, members: Container[int]) -> frozenset[int]:
+        """The nodes all of whose reachable nodes (themselves included) are ``members``."""
+        ok: list[bool] = []
+        for c, comp in enumerate(self.components):  # successors come first
+            ok.append(all(v in members for v in comp) and all(ok[d] for d in self.successors[c]))
+        return frozenset(v for c, comp in enumerate(self.components) if ok[c] for v in comp)
+
+    def live(self, accepting: Container[int]) -> frozenset[int]:
+        """The nodes with a path to a cycle through an ``accepting`` node (as
+        :func:`live_states`, on the condensation)."""
+        ok: list[bool] = []
+        for c, comp in enumerate(self.components):
+            ok.append((self.cyclic[c] and any(v in accepting for v in comp))
+                      or any(ok[d] for d in self.successors[c]))
+        return frozenset(v for c, comp in enumerate(self.components) if ok[c] for v in comp)
 
 
 def check_ldba(ldba: LDBA) -> None:

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import sympy
 
-from toolkit.errors import IltlError, ModelError
+from toolkit.errors import FormulaError, ModelError
 
 if TYPE_CHECKING:
     from toolkit.model import POMDP
@@ -65,11 +65,6 @@ MAX_NUMBER_BITS = 4096
 
 #: Decimal literals may have at most this many digits (and an exponent of at most 1000).
 MAX_LITERAL_DIGITS = 400
-
-
-class FormulaError(IltlError, ValueError):
-    """A formula or an atomic proposition is ill-formed (wrong bounds, unsupported function,
-    symbol that is no belief quantity, number too large, unbound proposition, ...)."""
 
 
 # -- belief symbols ---------------------------------------------------------------------------

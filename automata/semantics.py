@@ -214,14 +214,8 @@ def _letters(
     return [{p for p, v in zip(props, row, strict=True) if v} for row in bits]
 
 
-def evaluate_positions(
-    phi: Formula,
-    prefix: Sequence[Any],
-    loop: Sequence[Any],
-    *,
-    model: POMDP | None = None,
-    margin: float = 0.0,
-) -> np.ndarray:
+def evaluate_positions(phi: Formula, prefix: Sequence[Any], loop: Sequence[Any], *,
+                       model: POMDP | None = None, margin: float = 0.0) -> np.ndarray:
     """Truth of ``phi`` at each position ``0 .. len(prefix) + len(loop) - 1`` of the lasso.
 
     Without ``model``, letters are sets of atoms (or names of abstract propositions), or
@@ -236,13 +230,7 @@ def evaluate_positions(
     return fold(phi, lambda f, kids: _node(f, kids, w, letters))
 
 
-def evaluate(
-    phi: Formula,
-    prefix: Sequence[Any],
-    loop: Sequence[Any],
-    *,
-    model: POMDP | None = None,
-    margin: float = 0.0,
-) -> bool:
+def evaluate(phi: Formula, prefix: Sequence[Any], loop: Sequence[Any], *,
+             model: POMDP | None = None, margin: float = 0.0) -> bool:
     """Whether the lasso word ``prefix loop loop ...`` satisfies ``phi`` (at time 0)."""
     return bool(evaluate_positions(phi, prefix, loop, model=model, margin=margin)[0])

@@ -4,7 +4,8 @@ With concrete relations some combinations of truth values are impossible: no bel
 ``P(S) < 0.1`` and ``P(S) > 0.8`` at once. :func:`restrict_to_simplex` removes, from every
 guard, the cubes (conjunctions of relation literals) that no belief ``b`` in the simplex of
 ``model`` satisfies, drops edges whose guard becomes false, and removes the states that can then
-no longer reach an accepting cycle. The accepted *label sequences of beliefs* are unchanged.
+no longer reach an accepting cycle (the translator's reductions,
+:func:`automata.reductions.reduce_ldba`). The accepted *label sequences of beliefs* are unchanged.
 The check is per cube of the guard's BDD (a conjunction over the propositions that the guard
 mentions): a cube that is possible stays whole, even if some of its letters are impossible
 through propositions it does not mention.
@@ -128,7 +129,7 @@ def restrict_to_simplex(
     ldba: LDBA, model: POMDP, *, tol: float = 1e-9
 ) -> tuple[LDBA, SimplexReport]:
     """``ldba`` without the letters no belief of ``model`` can produce (see module doc)."""
-    from automata.translator import graph_of, ldba_of, reduce_graph
+    from automata.reductions import reduce_ldba
 
     forms = _linear_forms(ldba, model)
     n = model.n_states
@@ -161,7 +162,7 @@ def restrict_to_simplex(
     pruned = LDBA(ldba.aps, ldba.initial, tuple(new_edges), ldba.epsilon, ldba.accepting,
                   ldba.initial_component, bdd, ldba.state_names, ldba.name,
                   good_for_mdps=ldba.good_for_mdps)
-    result = ldba_of(reduce_graph(graph_of(pruned), bdd), pruned)
+    result = reduce_ldba(pruned)
     report = SimplexReport(
         cubes_checked=checked,
         cubes_removed=removed,

@@ -22,9 +22,11 @@ and show the formula with a caret under the offending position. See ``docs/langu
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import re
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import sympy
@@ -66,7 +68,7 @@ from automata.propositions import (
     decimal_to_rational,
     entropy,
 )
-from toolkit.errors import ParseError
+from toolkit.errors import FormulaSyntaxError
 
 __all__ = [
     "parse",
@@ -168,36 +170,6 @@ _NAME_RE = re.compile(r'[^\s,()\[\]"\\]+')
 
 
 # -- errors -----------------------------------------------------------------------------------
-
-
-def _excerpt(text: str, pos: int, width: int = 72) -> tuple[int, int, str]:
-    pos = max(0, min(pos, len(text)))
-    line_start = text.rfind("\n", 0, pos) + 1
-    line_end = text.find("\n", pos)
-    if line_end < 0:
-        line_end = len(text)
-    line_no = text.count("\n", 0, pos) + 1
-    col = pos - line_start
-    lo = max(line_start, pos - width // 2)
-    hi = min(line_end, lo + width)
-    lo = max(line_start, min(lo, hi - width))
-    shown = text[lo:hi].replace("\t", " ").replace("\r", " ")
-    prefix = "..." if lo > line_start else ""
-    suffix = "..." if hi < line_end else ""
-    caret = " " * (len(prefix) + pos - lo) + "^"
-    return line_no, col + 1, f"    {prefix}{shown}{suffix}\n    {caret}"
-
-
-class FormulaSyntaxError(ParseError):
-    """A formula does not parse. ``str()`` is ``"LINE:COLUMN: REASON"`` and then the formula
-    with a caret under the offending position; ``reason`` is the first line alone."""
-
-    def __init__(self, reason: str, text: str, position: int) -> None:
-        line, column, shown = _excerpt(text, position)
-        self.reason = reason
-        self.text = text
-        self.position = position
-        super().__init__(f"{reason}\n{shown}", line=line, column=column)
 
 
 class _Problem(Exception):
@@ -782,10 +754,6 @@ def _number_text(r: sympy.Rational) -> tuple[str, int]:
     return f"{int(r.p)}/{int(r.q)}", _E_MUL
 
 
-def _wrap(s: tuple[str, int], level: int) -> str:
-    return s[0] if s[1] >= level else "(" + s[0] + ")"
-
-
 def _minus(product_text: str) -> str:
     """``-`` before a product; ``-(a + b)*c`` would parse as ``(-a - b)*c``, so write
     ``-1*(a + b)*c`` when the product starts with a parenthesis."""
@@ -802,159 +770,11 @@ def _neg(e: Any) -> Any:
     return -e
 
 
-def _ex(e: Any) -> tuple[str, int]:
-    if isinstance(e, BeliefOf):
-        return "b[" + _name_text(e.state) + "]", _E_ATOM
-    if isinstance(e, ProbOf):
-        return "P(" + ", ".join(_name_text(n) for n in e.states) + ")", _E_ATOM
-    if isinstance(e, EntropyOf):
-        return "entropy(b)", _E_ATOM
-    if isinstance(e, sympy.Rational):
-        return _number_text(e)
-    if e is sympy.E:
-        return "exp(1)", _E_ATOM
-    if isinstance(e, sympy.Add):
-        parts: list[str] = []
-        for i, t in enumerate(e.as_ordered_terms()):
-            if t.could_extract_minus_sign():
-                s = _ex(_neg(t))
-                body = _wrap(s, _E_MUL)
-                parts.append(_minus(body) if i == 0 else " - " + body)
-            else:
-                s = _ex(t)
-                parts.append((" + " if i else "") + _wrap(s, _E_MUL))
-        return "".join(parts), _E_ADD
-    if isinstance(e, sympy.Mul):
-        coeff, _ = e.as_coeff_Mul()
-        if coeff.is_negative:
-            s = _ex(_neg(e))
-            if s[1] >= _E_NEG:
-                return "-" + s[0], _E_NEG
-            if s[1] == _E_MUL:
-                return _minus(s[0]), _E_MUL
-            return "-1*(" + s[0] + ")", _E_MUL
-        # Each divisor is printed on its own (x/3/(b + 2)), so that the text parses back to
-        # the same flat product: sympy would distribute 3*(b + 2) inside one divisor.
-        numer: list[str] = []
-        denom: list[tuple[str, int]] = []
-        for f in e.as_ordered_factors():
-            if isinstance(f, sympy.Rational):
-                if f.q != 1 and _decimal(f) is None:
-                    if f.p != 1:
-                        numer.append(str(int(f.p)))
-                    denom.append((str(int(f.q)), _E_ATOM))
-                else:
-                    numer.append(_number_text(f)[0])
-            elif isinstance(f, sympy.Pow) and f.exp.is_Rational and f.exp.is_negative:
-                denom.append(_ex(sympy.Pow(f.base, -f.exp)))
-            else:
-                numer.append(_wrap(_ex(f), _E_NEG))
-        if not denom and len(numer) == 1:
-            return _ex_single(e)
-        text = "*".join(numer) if numer else "1"
-        for d in denom:
-            text += "/" + _wrap(d, _E_POW)
-        return text, _E_MUL
-    if isinstance(e, sympy.Pow):
-        base, expo = e.args
-        if expo == sympy.Rational(1, 2):
-            return "sqrt(" + _ex(base)[0] + ")", _E_ATOM
-        if expo.is_Rational and expo.is_negative:
-            d = _ex(sympy.Pow(base, -expo))
-            return "1/" + _wrap(d, _E_POW), _E_MUL
-        return _wrap(_ex(base), _E_ATOM) + "^" + _wrap(_ex(expo), _E_POW), _E_POW
-    if isinstance(e, sympy.exp):
-        return "exp(" + _ex(e.args[0])[0] + ")", _E_ATOM
-    if isinstance(e, sympy.log):
-        return "log(" + _ex(e.args[0])[0] + ")", _E_ATOM
-    if isinstance(e, sympy.Abs):
-        return "abs(" + _ex(e.args[0])[0] + ")", _E_ATOM
-    if isinstance(e, sympy.Min | sympy.Max):
-        name = "min" if isinstance(e, sympy.Min) else "max"
-        return name + "(" + ", ".join(_ex(a)[0] for a in e.args) + ")", _E_ATOM
-    raise FormulaError(f"cannot print {type(e).__name__} {e}")
-
-
-def _ex_single(e: Any) -> tuple[str, int]:
-    (f,) = e.as_ordered_factors()
-    return _ex(f)
-
-
-def expr_to_text(e: Any) -> str:
-    """The text of a belief expression, in the syntax :func:`parse` reads back."""
-    return _ex(e)[0]
-
-
 def _bounds_text(lo: int, hi: int | None) -> str:
     if lo == 0 and hi is None:
         return ""
     return f"[{lo}:{'$' if hi is None else hi}]"
 
-
-def _operand(s: tuple[str, int, Formula], level: int, under_temporal: bool) -> str:
-    text, lvl, f = s
-    if lvl < level or (under_temporal and isinstance(f, Rel)):
-        return "(" + text + ")"
-    return text
-
-
-_BIN_TEXT: dict[type, str] = {
-    Until: "U",
-    Release: "R",
-    WeakUntil: "W",
-    StrongRelease: "M",
-}
-
-
-def _to_text_node(f: Formula, kids: tuple[tuple[str, int, Formula], ...]) -> tuple[
-    str, int, Formula
-]:
-    if isinstance(f, Const):
-        return ("true" if f.value else "false"), _L_ATOM, f
-    if isinstance(f, Prop):
-        return _prop_text(f.name), _L_ATOM, f
-    if isinstance(f, Rel):
-        return f"{expr_to_text(f.lhs)} {f.op} {expr_to_text(f.rhs)}", _L_REL, f
-    if isinstance(f, Not):
-        return "!" + _operand(kids[0], _L_UNARY, True), _L_UNARY, f
-    if isinstance(f, Next | Finally | Globally):
-        op = {Next: "X", Finally: "F", Globally: "G"}[type(f)]
-        if not isinstance(f, Next):
-            op += _bounds_text(f.lo, f.hi)
-        return op + " " + _operand(kids[0], _L_UNARY, True), _L_UNARY, f
-    if isinstance(f, And | Or):
-        level = _L_AND if isinstance(f, And) else _L_OR
-        sep = " & " if isinstance(f, And) else " | "
-        return sep.join(_operand(k, level + 1, False) for k in kids), level, f
-    if isinstance(f, Xor):
-        left = _operand(kids[0], _L_XOR, False)
-        return left + " xor " + _operand(kids[1], _L_XOR + 1, False), _L_XOR, f
-    if isinstance(f, Implies | Equiv):
-        op = " -> " if isinstance(f, Implies) else " <-> "
-        right = kids[1]
-        same = type(right[2]) is type(f)
-        r = _operand(right, _L_EQUIV if same else _L_EQUIV + 1, False)
-        return _operand(kids[0], _L_EQUIV + 1, False) + op + r, _L_EQUIV, f
-    if isinstance(f, Until | Release | WeakUntil | StrongRelease):
-        op = _BIN_TEXT[type(f)]
-        if isinstance(f, Until | Release):
-            op += _bounds_text(f.lo, f.hi)
-        right = kids[1]
-        rf = right[2]
-        same = type(rf) is type(f) and rf._data() == f._data()
-        r = _operand(right, _L_UNTIL if same else _L_UNTIL + 1, True)
-        return _operand(kids[0], _L_UNARY, True) + f" {op} " + r, _L_UNTIL, f
-    raise FormulaError(f"cannot print {type(f).__name__}")
-
-
-def to_text(phi: Formula) -> str:
-    """Canonical text of ``phi``, with minimal but safe parentheses; :func:`parse` reads it
-    back to an equal formula. Relations under temporal operators are parenthesised:
-    ``F G (P(hazard) < 0.1)``."""
-    return fold(phi, _to_text_node)[0]
-
-
-# -- LaTeX printing ---------------------------------------------------------------------------
 
 _TEX_SPECIAL = {
     "\\": r"\textbackslash{}",
@@ -985,81 +805,6 @@ def _tex_number(r: sympy.Rational) -> tuple[str, int]:
     return text, level
 
 
-def _tex_wrap(s: tuple[str, int], level: int) -> str:
-    return s[0] if s[1] >= level else r"\left(" + s[0] + r"\right)"
-
-
-def _tex(e: Any) -> tuple[str, int]:
-    if isinstance(e, BeliefOf):
-        return "b(" + _tex_name(e.state) + ")", _E_ATOM
-    if isinstance(e, ProbOf):
-        return "P(" + ", ".join(_tex_name(n) for n in e.states) + ")", _E_ATOM
-    if isinstance(e, EntropyOf):
-        return "H(b)", _E_ATOM
-    if isinstance(e, sympy.Rational):
-        return _tex_number(e)
-    if e is sympy.E:
-        return "e", _E_ATOM
-    if isinstance(e, sympy.Add):
-        parts: list[str] = []
-        for i, t in enumerate(e.as_ordered_terms()):
-            if t.could_extract_minus_sign():
-                parts.append(("-" if i == 0 else " - ") + _tex_wrap(_tex(_neg(t)), _E_MUL))
-            else:
-                parts.append((" + " if i else "") + _tex_wrap(_tex(t), _E_MUL))
-        return "".join(parts), _E_ADD
-    if isinstance(e, sympy.Mul):
-        coeff, _ = e.as_coeff_Mul()
-        if coeff.is_negative:
-            return "-" + _tex_wrap(_tex(_neg(e)), _E_MUL), _E_NEG
-        numer: list[str] = []
-        denom: list[str] = []
-        for f in e.as_ordered_factors():
-            if isinstance(f, sympy.Rational) and f.q != 1 and _decimal(f) is None:
-                if f.p != 1:
-                    numer.append(str(int(f.p)))
-                denom.append(str(int(f.q)))
-            elif isinstance(f, sympy.Pow) and f.exp.is_Rational and f.exp.is_negative:
-                denom.append(_tex_wrap(_tex(sympy.Pow(f.base, -f.exp)), _E_NEG))
-            else:
-                numer.append(_tex_wrap(_tex(f), _E_NEG))
-        top = r" \cdot ".join(numer) if numer else "1"
-        if denom:
-            return r"\frac{" + top + "}{" + r" \cdot ".join(denom) + "}", _E_ATOM
-        return top, _E_MUL
-    if isinstance(e, sympy.Pow):
-        base, expo = e.args
-        if expo == sympy.Rational(1, 2):
-            return r"\sqrt{" + _tex(base)[0] + "}", _E_ATOM
-        if expo.is_Rational and expo.is_negative:
-            return r"\frac{1}{" + _tex(sympy.Pow(base, -expo))[0] + "}", _E_ATOM
-        return "{" + _tex_wrap(_tex(base), _E_ATOM) + "}^{" + _tex(expo)[0] + "}", _E_POW
-    if isinstance(e, sympy.exp):
-        return r"e^{" + _tex(e.args[0])[0] + "}", _E_POW
-    if isinstance(e, sympy.log):
-        return r"\log\left(" + _tex(e.args[0])[0] + r"\right)", _E_ATOM
-    if isinstance(e, sympy.Abs):
-        return r"\left|" + _tex(e.args[0])[0] + r"\right|", _E_ATOM
-    if isinstance(e, sympy.Min | sympy.Max):
-        name = r"\min" if isinstance(e, sympy.Min) else r"\max"
-        return name + r"\left(" + ", ".join(_tex(a)[0] for a in e.args) + r"\right)", _E_ATOM
-    raise FormulaError(f"cannot print {type(e).__name__} {e}")
-
-
-def expr_to_latex(e: Any) -> str:
-    """LaTeX of a belief expression (``b(s)``, ``P(S)``, ``H(b)`` for the entropy)."""
-    return _tex(e)[0]
-
-
-_TEX_REL = {"<": "<", "<=": r"\le", ">": ">", ">=": r"\ge"}
-_TEX_BIN = {
-    Until: r"\mathbin{\mathcal{U}}",
-    Release: r"\mathbin{\mathcal{R}}",
-    WeakUntil: r"\mathbin{\mathcal{W}}",
-    StrongRelease: r"\mathbin{\mathcal{M}}",
-}
-
-
 def _tex_bounds(lo: int, hi: int | None) -> str:
     if lo == 0 and hi is None:
         return ""
@@ -1070,54 +815,268 @@ def _tex_bounds(lo: int, hi: int | None) -> str:
     return "_{[" + str(lo) + "," + str(hi) + "]}"
 
 
-def _tex_operand(s: tuple[str, int, Formula], level: int, under_temporal: bool) -> str:
+# -- one printer, two notations -----------------------------------------------------------------
+#
+# Texts come with their precedence level (``_E_*`` for expressions, ``_L_*`` for formulas); an
+# operand whose level is below what its place needs is parenthesised. The text notation reads
+# back with :func:`parse`; the LaTeX one is the paper's.
+
+_Text = tuple[str, int]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Notation:
+    """How a printer spells each construct; :func:`_expr` and :func:`_formula_node` do the
+    rest (precedence and parentheses) the same way for both notations."""
+
+    left: str  # parentheses
+    right: str
+    true: str
+    false: str
+    prop: Callable[[str], str]  # an abstract proposition's name
+    relation: dict[str, str]  # < <= > >=
+    negation: str  # before its operand
+    unary: dict[type, str]  # X F G, before the bounds
+    bounds: Callable[[int, int | None], str]
+    binary: dict[type, str]  # & | xor -> <-> U R W M, with their spaces
+    belief: Callable[[str], str]  # b[s]
+    state: Callable[[str], str]  # a state or region name inside P(...)
+    entropy: str
+    e: str  # Euler's number
+    number: Callable[[sympy.Rational], _Text]
+    minus: Callable[[str], str]  # a leading minus sign, before a product
+    product: Callable[[Any, _Notation], _Text]  # a sympy.Mul
+    sqrt: tuple[str, str]
+    reciprocal: Callable[[_Text, _Notation], _Text]  # 1/x
+    power: Callable[[_Text, _Text, _Notation], _Text]  # base, exponent
+    functions: dict[type[sympy.Basic], tuple[str, str, int]]  # exp log abs min max
+
+
+def _paren(nt: _Notation, text: str) -> str:
+    return nt.left + text + nt.right
+
+
+def _wrap(nt: _Notation, s: _Text, level: int) -> str:
+    return s[0] if s[1] >= level else _paren(nt, s[0])
+
+
+def _expr(e: Any, nt: _Notation) -> _Text:
+    """A belief expression in notation ``nt``, with its precedence level."""
+    if isinstance(e, BeliefOf):
+        return nt.belief(e.state), _E_ATOM
+    if isinstance(e, ProbOf):
+        return "P(" + ", ".join(nt.state(n) for n in e.states) + ")", _E_ATOM
+    if isinstance(e, EntropyOf):
+        return nt.entropy, _E_ATOM
+    if isinstance(e, sympy.Rational):
+        return nt.number(e)
+    if e is sympy.E:
+        return nt.e, _E_ATOM
+    if isinstance(e, sympy.Add):
+        parts: list[str] = []
+        for i, t in enumerate(e.as_ordered_terms()):
+            if t.could_extract_minus_sign():
+                body = _wrap(nt, _expr(_neg(t), nt), _E_MUL)
+                parts.append(nt.minus(body) if i == 0 else " - " + body)
+            else:
+                parts.append((" + " if i else "") + _wrap(nt, _expr(t, nt), _E_MUL))
+        return "".join(parts), _E_ADD
+    if isinstance(e, sympy.Mul):
+        return nt.product(e, nt)
+    if isinstance(e, sympy.Pow):
+        base, expo = e.args
+        if expo == sympy.Rational(1, 2):
+            return nt.sqrt[0] + _expr(base, nt)[0] + nt.sqrt[1], _E_ATOM
+        if expo.is_Rational and expo.is_negative:
+            return nt.reciprocal(_expr(sympy.Pow(base, -expo), nt), nt)
+        return nt.power(_expr(base, nt), _expr(expo, nt), nt)
+    for kind, (open_, close, level) in nt.functions.items():
+        if isinstance(e, kind):
+            return open_ + ", ".join(_expr(a, nt)[0] for a in e.args) + close, level
+    raise FormulaError(f"cannot print {type(e).__name__} {e}")
+
+
+def _text_product(e: Any, nt: _Notation) -> _Text:
+    coeff, _ = e.as_coeff_Mul()
+    if coeff.is_negative:
+        s = _expr(_neg(e), nt)
+        if s[1] >= _E_NEG:
+            return "-" + s[0], _E_NEG
+        if s[1] == _E_MUL:
+            return _minus(s[0]), _E_MUL
+        return "-1*(" + s[0] + ")", _E_MUL
+    # Each divisor is printed on its own (x/3/(b + 2)), so that the text parses back to
+    # the same flat product: sympy would distribute 3*(b + 2) inside one divisor.
+    numer: list[str] = []
+    denom: list[_Text] = []
+    for f in e.as_ordered_factors():
+        if isinstance(f, sympy.Rational):
+            if f.q != 1 and _decimal(f) is None:
+                if f.p != 1:
+                    numer.append(str(int(f.p)))
+                denom.append((str(int(f.q)), _E_ATOM))
+            else:
+                numer.append(_number_text(f)[0])
+        elif isinstance(f, sympy.Pow) and f.exp.is_Rational and f.exp.is_negative:
+            denom.append(_expr(sympy.Pow(f.base, -f.exp), nt))
+        else:
+            numer.append(_wrap(nt, _expr(f, nt), _E_NEG))
+    if not denom and len(numer) == 1:
+        (single,) = e.as_ordered_factors()
+        return _expr(single, nt)
+    text = "*".join(numer) if numer else "1"
+    for d in denom:
+        text += "/" + _wrap(nt, d, _E_POW)
+    return text, _E_MUL
+
+
+def _tex_product(e: Any, nt: _Notation) -> _Text:
+    coeff, _ = e.as_coeff_Mul()
+    if coeff.is_negative:
+        return "-" + _wrap(nt, _expr(_neg(e), nt), _E_MUL), _E_NEG
+    numer: list[str] = []
+    denom: list[str] = []
+    for f in e.as_ordered_factors():
+        if isinstance(f, sympy.Rational) and f.q != 1 and _decimal(f) is None:
+            if f.p != 1:
+                numer.append(str(int(f.p)))
+            denom.append(str(int(f.q)))
+        elif isinstance(f, sympy.Pow) and f.exp.is_Rational and f.exp.is_negative:
+            denom.append(_wrap(nt, _expr(sympy.Pow(f.base, -f.exp), nt), _E_NEG))
+        else:
+            numer.append(_wrap(nt, _expr(f, nt), _E_NEG))
+    top = r" \cdot ".join(numer) if numer else "1"
+    if denom:
+        return r"\frac{" + top + "}{" + r" \cdot ".join(denom) + "}", _E_ATOM
+    return top, _E_MUL
+
+
+_FormulaText = tuple[str, int, Formula]
+
+
+def _operand(nt: _Notation, s: _FormulaText, level: int, under_temporal: bool) -> str:
     text, lvl, f = s
     if lvl < level or (under_temporal and isinstance(f, Rel)):
-        return r"\left(" + text + r"\right)"
+        return _paren(nt, text)
     return text
 
 
-def _to_latex_node(f: Formula, kids: tuple[tuple[str, int, Formula], ...]) -> tuple[
-    str, int, Formula
-]:
+def _formula_node(nt: _Notation, f: Formula, kids: tuple[_FormulaText, ...]) -> _FormulaText:
+    """One node of a formula in notation ``nt`` (for :func:`fold`), from its children's texts."""
     if isinstance(f, Const):
-        return (r"\mathrm{true}" if f.value else r"\mathrm{false}"), _L_ATOM, f
+        return (nt.true if f.value else nt.false), _L_ATOM, f
     if isinstance(f, Prop):
-        return _tex_name(f.name), _L_ATOM, f
+        return nt.prop(f.name), _L_ATOM, f
     if isinstance(f, Rel):
-        text = f"{expr_to_latex(f.lhs)} {_TEX_REL[f.op]} {expr_to_latex(f.rhs)}"
+        text = f"{_expr(f.lhs, nt)[0]} {nt.relation[f.op]} {_expr(f.rhs, nt)[0]}"
         return text, _L_REL, f
     if isinstance(f, Not):
-        return r"\lnot " + _tex_operand(kids[0], _L_UNARY, True), _L_UNARY, f
+        return nt.negation + _operand(nt, kids[0], _L_UNARY, True), _L_UNARY, f
     if isinstance(f, Next | Finally | Globally):
-        op = {Next: r"\bigcirc", Finally: r"\Diamond", Globally: r"\Box"}[type(f)]
+        op = nt.unary[type(f)]
         if not isinstance(f, Next):
-            op += _tex_bounds(f.lo, f.hi)
-        return op + " " + _tex_operand(kids[0], _L_UNARY, True), _L_UNARY, f
+            op += nt.bounds(f.lo, f.hi)
+        return op + " " + _operand(nt, kids[0], _L_UNARY, True), _L_UNARY, f
+    sep = nt.binary.get(type(f))
+    if sep is None:
+        raise FormulaError(f"cannot print {type(f).__name__}")
     if isinstance(f, And | Or):
         level = _L_AND if isinstance(f, And) else _L_OR
-        sep = r" \land " if isinstance(f, And) else r" \lor "
-        return sep.join(_tex_operand(k, level + 1, False) for k in kids), level, f
+        return sep.join(_operand(nt, k, level + 1, False) for k in kids), level, f
     if isinstance(f, Xor):
-        left = _tex_operand(kids[0], _L_XOR, False)
-        return left + r" \oplus " + _tex_operand(kids[1], _L_XOR + 1, False), _L_XOR, f
-    if isinstance(f, Implies | Equiv):
-        op = r" \rightarrow " if isinstance(f, Implies) else r" \leftrightarrow "
-        same = type(kids[1][2]) is type(f)
-        r = _tex_operand(kids[1], _L_EQUIV if same else _L_EQUIV + 1, False)
-        return _tex_operand(kids[0], _L_EQUIV + 1, False) + op + r, _L_EQUIV, f
-    if isinstance(f, Until | Release | WeakUntil | StrongRelease):
-        op = _TEX_BIN[type(f)]
-        if isinstance(f, Until | Release):
-            op += _tex_bounds(f.lo, f.hi)
-        rf = kids[1][2]
-        same = type(rf) is type(f) and rf._data() == f._data()
-        r = _tex_operand(kids[1], _L_UNTIL if same else _L_UNTIL + 1, True)
-        return _tex_operand(kids[0], _L_UNARY, True) + f" {op} " + r, _L_UNTIL, f
-    raise FormulaError(f"cannot print {type(f).__name__}")
+        left = _operand(nt, kids[0], _L_XOR, False)
+        return left + sep + _operand(nt, kids[1], _L_XOR + 1, False), _L_XOR, f
+    right = kids[1]
+    if isinstance(f, Implies | Equiv):  # right-associative
+        same = type(right[2]) is type(f)
+        r = _operand(nt, right, _L_EQUIV if same else _L_EQUIV + 1, False)
+        return _operand(nt, kids[0], _L_EQUIV + 1, False) + sep + r, _L_EQUIV, f
+    # U R W M: right-associative among equal operators with equal bounds
+    if isinstance(f, Until | Release):
+        sep = sep[:-1] + nt.bounds(f.lo, f.hi) + " "
+    rf = right[2]
+    same = type(rf) is type(f) and rf._data() == f._data()
+    r = _operand(nt, right, _L_UNTIL if same else _L_UNTIL + 1, True)
+    return _operand(nt, kids[0], _L_UNARY, True) + sep + r, _L_UNTIL, f
+
+
+_TEXT = _Notation(
+    left="(",
+    right=")",
+    true="true",
+    false="false",
+    prop=_prop_text,
+    relation={op: op for op in ("<", "<=", ">", ">=")},
+    negation="!",
+    unary={Next: "X", Finally: "F", Globally: "G"},
+    bounds=_bounds_text,
+    binary={And: " & ", Or: " | ", Xor: " xor ", Implies: " -> ", Equiv: " <-> ",
+            Until: " U ", Release: " R ", WeakUntil: " W ", StrongRelease: " M "},
+    belief=lambda s: "b[" + _name_text(s) + "]",
+    state=_name_text,
+    entropy="entropy(b)",
+    e="exp(1)",
+    number=_number_text,
+    minus=_minus,
+    product=_text_product,
+    sqrt=("sqrt(", ")"),
+    reciprocal=lambda d, nt: ("1/" + _wrap(nt, d, _E_POW), _E_MUL),
+    power=lambda b, x, nt: (_wrap(nt, b, _E_ATOM) + "^" + _wrap(nt, x, _E_POW), _E_POW),
+    functions={sympy.exp: ("exp(", ")", _E_ATOM), sympy.log: ("log(", ")", _E_ATOM),
+               sympy.Abs: ("abs(", ")", _E_ATOM), sympy.Min: ("min(", ")", _E_ATOM),
+               sympy.Max: ("max(", ")", _E_ATOM)},
+)
+
+_LATEX = _Notation(
+    left=r"\left(",
+    right=r"\right)",
+    true=r"\mathrm{true}",
+    false=r"\mathrm{false}",
+    prop=_tex_name,
+    relation={"<": "<", "<=": r"\le", ">": ">", ">=": r"\ge"},
+    negation=r"\lnot ",
+    unary={Next: r"\bigcirc", Finally: r"\Diamond", Globally: r"\Box"},
+    bounds=_tex_bounds,
+    binary={And: r" \land ", Or: r" \lor ", Xor: r" \oplus ", Implies: r" \rightarrow ",
+            Equiv: r" \leftrightarrow ", Until: r" \mathbin{\mathcal{U}} ",
+            Release: r" \mathbin{\mathcal{R}} ", WeakUntil: r" \mathbin{\mathcal{W}} ",
+            StrongRelease: r" \mathbin{\mathcal{M}} "},
+    belief=lambda s: "b(" + _tex_name(s) + ")",
+    state=_tex_name,
+    entropy="H(b)",
+    e="e",
+    number=_tex_number,
+    minus=lambda body: "-" + body,
+    product=_tex_product,
+    sqrt=(r"\sqrt{", "}"),
+    reciprocal=lambda d, nt: (r"\frac{1}{" + d[0] + "}", _E_ATOM),
+    power=lambda b, x, nt: ("{" + _wrap(nt, b, _E_ATOM) + "}^{" + x[0] + "}", _E_POW),
+    functions={sympy.exp: (r"e^{", "}", _E_POW),
+               sympy.log: (r"\log\left(", r"\right)", _E_ATOM),
+               sympy.Abs: (r"\left|", r"\right|", _E_ATOM),
+               sympy.Min: (r"\min\left(", r"\right)", _E_ATOM),
+               sympy.Max: (r"\max\left(", r"\right)", _E_ATOM)},
+)
+
+
+def expr_to_text(e: Any) -> str:
+    """The text of a belief expression, in the syntax :func:`parse` reads back."""
+    return _expr(e, _TEXT)[0]
+
+
+def expr_to_latex(e: Any) -> str:
+    """LaTeX of a belief expression (``b(s)``, ``P(S)``, ``H(b)`` for the entropy)."""
+    return _expr(e, _LATEX)[0]
+
+
+def to_text(phi: Formula) -> str:
+    """Canonical text of ``phi``, with minimal but safe parentheses; :func:`parse` reads it
+    back to an equal formula. Relations under temporal operators are parenthesised:
+    ``F G (P(hazard) < 0.1)``."""
+    return fold(phi, functools.partial(_formula_node, _TEXT))[0]
 
 
 def to_latex(phi: Formula) -> str:
     """LaTeX of ``phi`` in the paper's notation (``\\Diamond``, ``\\Box``, ``\\bigcirc``,
     ``\\mathcal{U}`` with subscript bounds), without surrounding ``$``."""
-    return fold(phi, _to_latex_node)[0]
+    return fold(phi, functools.partial(_formula_node, _LATEX))[0]

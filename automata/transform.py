@@ -15,7 +15,8 @@ subformulas, so their results are DAGs linear in the size of the input.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from automata.formula import (
     FALSE,
@@ -156,25 +157,16 @@ def _unroll_release(a: Formula, b: Formula, lo: int, hi: int | None) -> Formula:
     return f
 
 
-def _unroll_finally(a: Formula, lo: int, hi: int | None) -> Formula:
+def _unroll_unary(a: Formula, lo: int, hi: int | None, unbounded: Callable[[Formula], Formula],
+                  join: Callable[[tuple[Formula, ...]], Formula]) -> Formula:
+    """``F[lo:hi] a`` (``unbounded=Finally``, ``join=Or``) or ``G[lo:hi] a`` (``Globally``,
+    ``And``) with X only: ``a join X(a join ...)`` over the span, behind ``X^lo``."""
     if hi is None:
-        f: Formula = Finally(a)
+        f: Formula = unbounded(a)
     else:
         f = a
         for _ in range(hi - lo):
-            f = Or((a, Next(f)))
-    for _ in range(lo):
-        f = Next(f)
-    return f
-
-
-def _unroll_globally(a: Formula, lo: int, hi: int | None) -> Formula:
-    if hi is None:
-        f: Formula = Globally(a)
-    else:
-        f = a
-        for _ in range(hi - lo):
-            f = And((a, Next(f)))
+            f = join((a, Next(f)))
     for _ in range(lo):
         f = Next(f)
     return f
@@ -202,8 +194,8 @@ def unroll(phi: Formula, *, max_nodes: int = MAX_UNROLL_NODES) -> Formula:
             if isinstance(g, Release):
                 return _unroll_release(g.left, g.right, g.lo, g.hi)
             if isinstance(g, Finally):
-                return _unroll_finally(g.arg, g.lo, g.hi)
-            return _unroll_globally(g.arg, g.lo, g.hi)
+                return _unroll_unary(g.arg, g.lo, g.hi, Finally, Or)
+            return _unroll_unary(g.arg, g.lo, g.hi, Globally, And)
         return g
 
     return fold(phi, node)
@@ -253,101 +245,127 @@ def _rel_constant(r: Rel) -> Formula:
 
 
 def _simplify_node(f: Formula, kids: tuple[Formula, ...]) -> Formula:
+    """One simplification step at ``f``, whose children are already ``kids`` (simplified)."""
     if isinstance(f, Rel):
         return _rel_constant(f)
     if not kids:
         return f
-    if isinstance(f, Not):
-        a = kids[0]
-        if isinstance(a, Const):
-            return Const(not a.value)
-        if isinstance(a, Not):
-            return a.arg
-        return Not(a)
-    if isinstance(f, And | Or):
-        return _simplify_nary(f, kids)
-    if isinstance(f, Implies):
-        a, b = kids
-        if _const(a) is not None:
-            return b if a == TRUE else TRUE
-        if _const(b) is not None:
-            return TRUE if b == TRUE else _simplify_node(Not(a), (a,))
-        return TRUE if a == b else Implies(a, b)
-    if isinstance(f, Equiv | Xor):
-        a, b = kids
-        ca, cb = _const(a), _const(b)
-        flip = isinstance(f, Xor)
-        if ca is not None or cb is not None:
-            c, other = (ca, b) if ca is not None else (cb, a)
-            if c != flip:
-                return other
-            return _simplify_node(Not(other), (other,))
-        if a == b:
-            return FALSE if flip else TRUE
-        return type(f)(a, b)
-    if isinstance(f, Next):
-        a = kids[0]
-        return a if isinstance(a, Const) else Next(a)
-    if isinstance(f, Finally | Globally):
-        a = kids[0]
-        if isinstance(a, Const):
-            return a  # F[l:h] true = true, G[l:h] false = false, and dually
-        if f.lo == 0 and f.hi == 0:
-            return a
-        if not f.is_bounded and type(a) is type(f) and not a.is_bounded:
-            return a  # F F a = F a, G G a = G a
-        if not f.is_bounded and isinstance(a, Globally | Finally) and not a.is_bounded:
-            inner = a.arg
-            if type(inner) is type(f) and not inner.is_bounded:
-                return a  # F G F a = G F a, G F G a = F G a
-        return type(f)(a, f.lo, f.hi)
-    if isinstance(f, Until | Release):
-        a, b = kids
-        is_until = isinstance(f, Until)
-        if f.lo == 0 and f.hi == 0:
-            return b
-        if not f.is_bounded:
-            if _const(b) is not None:
-                return b  # a U true = true, a U false = false, a R b likewise
-            if is_until and a == FALSE:
-                return b
-            if is_until and a == TRUE:
-                return Finally(b)
-            if not is_until and a == TRUE:
-                return b
-            if not is_until and a == FALSE:
-                return Globally(b)
-            if a == b:
-                return a
-        elif f.lo == 0:
-            if is_until and b == FALSE:
-                return FALSE
-            if is_until and b == TRUE:
-                return TRUE
-            if not is_until and b == TRUE:
-                return TRUE
-            if not is_until and b == FALSE:
-                return FALSE
-        return type(f)(a, b, f.lo, f.hi)
-    if isinstance(f, WeakUntil):
-        a, b = kids
-        if b == TRUE or a == TRUE:
-            return TRUE  # a W true = true W b = true
-        if a == FALSE or a == b:
-            return b  # false W b = b, a W a = a
-        if b == FALSE:
-            return Globally(a)
-        return WeakUntil(a, b)
-    if isinstance(f, StrongRelease):
-        a, b = kids
-        if b == FALSE or a == FALSE:
-            return FALSE  # a M false = false M b = false
-        if a == TRUE or a == b:
-            return b  # true M b = b, a M a = a
-        if b == TRUE:
-            return Finally(a)
-        return StrongRelease(a, b)
+    for kinds, rule in _RULES:
+        if isinstance(f, kinds):
+            return rule(f, kids)
     return f.with_children(kids)
+
+
+def _simplify_not(f: Formula, kids: tuple[Formula, ...]) -> Formula:
+    a = kids[0]
+    if isinstance(a, Const):
+        return Const(not a.value)
+    if isinstance(a, Not):
+        return a.arg
+    return Not(a)
+
+
+def _simplify_implies(f: Formula, kids: tuple[Formula, ...]) -> Formula:
+    a, b = kids
+    if _const(a) is not None:
+        return b if a == TRUE else TRUE
+    if _const(b) is not None:
+        return TRUE if b == TRUE else _simplify_node(Not(a), (a,))
+    return TRUE if a == b else Implies(a, b)
+
+
+def _simplify_equiv(f: Formula, kids: tuple[Formula, ...]) -> Formula:
+    """``<->`` and ``xor`` (its negation)."""
+    a, b = kids
+    ca, cb = _const(a), _const(b)
+    flip = isinstance(f, Xor)
+    if ca is not None or cb is not None:
+        c, other = (ca, b) if ca is not None else (cb, a)
+        if c != flip:
+            return other
+        return _simplify_node(Not(other), (other,))
+    if a == b:
+        return FALSE if flip else TRUE
+    return type(f)(a, b)  # type: ignore[call-arg]
+
+
+def _simplify_next(f: Formula, kids: tuple[Formula, ...]) -> Formula:
+    a = kids[0]
+    return a if isinstance(a, Const) else Next(a)
+
+
+def _simplify_unary(f: Finally | Globally, kids: tuple[Formula, ...]) -> Formula:
+    """``F[lo:hi]`` and ``G[lo:hi]``."""
+    a = kids[0]
+    if isinstance(a, Const):
+        return a  # F[l:h] true = true, G[l:h] false = false, and dually
+    if f.lo == 0 and f.hi == 0:
+        return a
+    if not f.is_bounded and type(a) is type(f) and not a.is_bounded:
+        return a  # F F a = F a, G G a = G a
+    if not f.is_bounded and isinstance(a, Globally | Finally) and not a.is_bounded:
+        inner = a.arg
+        if type(inner) is type(f) and not inner.is_bounded:
+            return a  # F G F a = G F a, G F G a = F G a
+    return type(f)(a, f.lo, f.hi)
+
+
+def _simplify_until(f: Until | Release, kids: tuple[Formula, ...]) -> Formula:
+    """``U[lo:hi]`` and ``R[lo:hi]``."""
+    a, b = kids
+    is_until = isinstance(f, Until)
+    if f.lo == 0 and f.hi == 0:
+        return b
+    if not f.is_bounded:
+        if _const(b) is not None:
+            return b  # a U true = true, a U false = false, a R b likewise
+        if is_until and a == FALSE:
+            return b
+        if is_until and a == TRUE:
+            return Finally(b)
+        if not is_until and a == TRUE:
+            return b
+        if not is_until and a == FALSE:
+            return Globally(b)
+        if a == b:
+            return a
+    elif f.lo == 0:
+        if is_until and b == FALSE:
+            return FALSE
+        if is_until and b == TRUE:
+            return TRUE
+        if not is_until and b == TRUE:
+            return TRUE
+        if not is_until and b == FALSE:
+            return FALSE
+    return type(f)(a, b, f.lo, f.hi)
+
+
+def _simplify_weak(f: WeakUntil | StrongRelease, kids: tuple[Formula, ...]) -> Formula:
+    """``a W b`` and its dual ``a M b``."""
+    a, b = kids
+    weak = isinstance(f, WeakUntil)
+    zero, unit = (TRUE, FALSE) if weak else (FALSE, TRUE)
+    if b == zero or a == zero:
+        return zero  # a W true = true W b = true, a M false = false M b = false
+    if a == unit or a == b:
+        return b  # false W b = b, true M b = b, a W a = a M a = a
+    if b == unit:
+        return Globally(a) if weak else Finally(a)  # a W false = G a, a M true = F a
+    return type(f)(a, b)
+
+
+#: The simplification rule of each kind of node with children (relations are folded apart).
+_RULES: tuple[tuple[Any, Callable[[Any, tuple[Formula, ...]], Formula]], ...] = (
+    (Not, _simplify_not),
+    (And | Or, _simplify_nary),
+    (Implies, _simplify_implies),
+    (Equiv | Xor, _simplify_equiv),
+    (Next, _simplify_next),
+    (Finally | Globally, _simplify_unary),
+    (Until | Release, _simplify_until),
+    (WeakUntil | StrongRelease, _simplify_weak),
+)
 
 
 def simplify(phi: Formula) -> Formula:

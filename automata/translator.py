@@ -23,12 +23,14 @@ temporal atoms with its whole letter condition), GF obligations implied by a tar
 part are dropped, jumps whose target language is included in another jump's are dropped,
 states that cannot reach an accepting cycle are removed, accepting marks that every cycle
 through them can do without are removed, bisimilar states are merged, and a universal
-self-loop whose only jump leads to a prefix-independent target is replaced by that target.
-None of them adds nondeterminism or changes when a jump may be taken.
+self-loop whose only jump leads to a prefix-independent target is replaced by that target
+(these last four on the finished graph: :mod:`automata.reductions`). None of them adds
+nondeterminism or changes when a jump may be taken.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import sys
 from collections import deque
@@ -36,7 +38,9 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from automata.ldba import LDBA, Edge, LDBAError, new_manager
+from automata.ldba import LDBA, new_manager
+from automata.reductions import Graph, ldba_of, reduce_graph
+from toolkit.errors import LDBAError, TranslationLimitError
 
 __all__ = ["translate", "TranslationLimitError", "DEFAULT_STATE_LIMIT"]
 
@@ -47,16 +51,16 @@ DEFAULT_STATE_LIMIT = 20_000
 MAX_GUESS_FORMULAS = 16
 
 
-class TranslationLimitError(LDBAError):
-    """The automaton would exceed the configured state limit."""
-
-
 # -- an internal, hash-consed LTL in negation normal form ----------
 
 TT, FF = 0, 1
 _MU = frozenset({"F", "U", "M"})
 _NU = frozenset({"G", "R", "W"})
 _TEMPORAL = _MU | _NU | {"X"}
+
+
+#: A rewriting rule of :meth:`_Core._rewrite`: ``rule(i, node, rewrite)``, None to rebuild.
+_Rule = Callable[[int, tuple[Any, ...], Callable[[int], int]], int | None]
 
 
 class _Core:
@@ -87,105 +91,88 @@ class _Core:
         return self._mk(("lit", n[1], not n[2])) if n[0] == "lit" else None
 
     def conj(self, args: Iterable[int]) -> int:
-        flat: set[int] = set()
-        for a in args:
-            k = self.nodes[a][0]
-            if a == FF:
-                return FF
-            if a == TT:
-                continue
-            if k == "and":
-                flat |= self.nodes[a][1]
-            else:
-                flat.add(a)
-        for a in flat:
-            na = self.neg_lit(a)
-            if na is not None and na in flat:
-                return FF
-        if not flat:
-            return TT
-        if len(flat) == 1:
-            return next(iter(flat))
-        return self._mk(("and", frozenset(flat)))
+        return self._junction(args, "and", TT, FF)
 
     def disj(self, args: Iterable[int]) -> int:
+        return self._junction(args, "or", FF, TT)
+
+    def _junction(self, args: Iterable[int], kind: str, unit: int, zero: int) -> int:
+        """``and`` (unit TT, zero FF) or ``or`` (unit FF, zero TT) of ``args``: flattened,
+        without units, ``zero`` when it holds ``zero`` or a complementary pair of literals."""
         flat: set[int] = set()
         for a in args:
-            k = self.nodes[a][0]
-            if a == TT:
-                return TT
-            if a == FF:
+            if a == zero:
+                return zero
+            if a == unit:
                 continue
-            if k == "or":
+            if self.nodes[a][0] == kind:
                 flat |= self.nodes[a][1]
             else:
                 flat.add(a)
         for a in flat:
             na = self.neg_lit(a)
             if na is not None and na in flat:
-                return TT
+                return zero
         if not flat:
-            return FF
+            return unit
         if len(flat) == 1:
             return next(iter(flat))
-        return self._mk(("or", frozenset(flat)))
+        return self._mk((kind, frozenset(flat)))
 
     def X(self, a: int) -> int:
         return a if a in (TT, FF) else self._mk(("X", a))
 
     def F(self, a: int) -> int:
-        if a in (TT, FF) or self.kind(a) == "F":
-            return a
-        if self.kind(a) == "G" and self.kind(self.nodes[a][1]) == "F":
-            return a  # F G F a = G F a
-        return self._mk(("F", a))
+        return self._eventually("F", "G", a)
 
     def G(self, a: int) -> int:
-        if a in (TT, FF) or self.kind(a) == "G":
+        return self._eventually("G", "F", a)
+
+    def _eventually(self, kind: str, dual: str, a: int) -> int:
+        """``F a`` (``dual`` G) or ``G a`` (``dual`` F): ``F F a = F a``, ``F G F a = G F a``,
+        and dually."""
+        if a in (TT, FF) or self.kind(a) == kind:
             return a
-        if self.kind(a) == "F" and self.kind(self.nodes[a][1]) == "G":
-            return a  # G F G a = F G a
-        return self._mk(("G", a))
+        if self.kind(a) == dual and self.kind(self.nodes[a][1]) == kind:
+            return a
+        return self._mk((kind, a))
 
     def U(self, a: int, b: int) -> int:
-        if b in (TT, FF) or a == FF:
-            return b
-        if a == TT:
-            return self.F(b)
-        if a == b:
-            return a
-        return self._mk(("U", a, b))
+        return self._until("U", a, b, FF, self.F)
 
     def R(self, a: int, b: int) -> int:
-        if b in (TT, FF) or a == TT:
+        return self._until("R", a, b, TT, self.G)
+
+    def _until(self, kind: str, a: int, b: int, unit: int, tail: Callable[[int], int]) -> int:
+        """``a U b`` (``unit`` FF: ``ff U b = b``, ``tt U b = F b``) or ``a R b`` (``unit``
+        TT: ``tt R b = b``, ``ff R b = G b``); ``a U a = a``."""
+        if b in (TT, FF) or a == unit:
             return b
-        if a == FF:
-            return self.G(b)
+        if a == (FF if unit == TT else TT):
+            return tail(b)
         if a == b:
             return a
-        return self._mk(("R", a, b))
+        return self._mk((kind, a, b))
 
     def W(self, a: int, b: int) -> int:
-        if b == TT or a == TT:
-            return TT
-        if b == FF:
-            return self.G(a)
-        if a == FF:
-            return b
-        if a == b:
-            return a
-        return self._mk(("W", a, b))
+        return self._weak("W", a, b, TT, self.G)
 
     def M(self, a: int, b: int) -> int:
-        if b == FF or a == FF:
-            return FF
-        if b == TT:
-            return self.F(a)
-        if a == TT:
+        return self._weak("M", a, b, FF, self.F)
+
+    def _weak(self, kind: str, a: int, b: int, zero: int, tail: Callable[[int], int]) -> int:
+        """``a W b`` (``zero`` TT: ``a W tt = tt W b = tt``, ``a W ff = G a``) or ``a M b``
+        (``zero`` FF: ``a M ff = ff M b = ff``, ``a M tt = F a``); the other constant on the
+        left and ``a W a`` give ``b``."""
+        if b == zero or a == zero:
+            return zero
+        if b == (FF if zero == TT else TT):
+            return tail(a)
+        if a == (FF if zero == TT else TT):
             return b
         if a == b:
             return a
-        return self._mk(("M", a, b))
+        return self._mk((kind, a, b))
 
     def make(self, kind: str, args: Sequence[int]) -> int:
         if kind in ("X", "F", "G"):
@@ -285,29 +272,45 @@ class _Core:
                 todo.extend(n[1:])
         return seen
 
+    def _rewrite(self, i: int, memo: dict[int, int], rule: _Rule) -> int:
+        """``i`` rewritten bottom-up, memoised in ``memo``: constants and literals stay,
+        ``and``/``or`` and the temporal operators are rebuilt from their rewritten children,
+        except where ``rule(i, node, rewrite)`` gives the result itself (not None)."""
+
+        def rewrite(i: int) -> int:
+            if i in memo:
+                return memo[i]
+            n = self.nodes[i]
+            k = n[0]
+            if k in ("tt", "ff", "lit"):
+                r = i
+            elif k in ("and", "or"):
+                parts = [rewrite(a) for a in n[1]]
+                r = self.conj(parts) if k == "and" else self.disj(parts)
+            else:
+                out = rule(i, n, rewrite)
+                r = self.make(k, [rewrite(a) for a in n[1:]]) if out is None else out
+            memo[i] = r
+            return r
+
+        return rewrite(i)
+
     def gsub(self, i: int, gs: frozenset[int], memo: dict[int, int]) -> int:
         """``i`` with each G-formula replaced by true (if in ``gs``) or false, after writing
         ``a W b`` as ``(a U b) | G a`` and ``a R b`` as ``(a M b) | G b``: a co-safety formula."""
-        if i in memo:
-            return memo[i]
-        n = self.nodes[i]
-        k = n[0]
-        if k in ("tt", "ff", "lit"):
-            r = i
-        elif k in ("and", "or"):
-            parts = [self.gsub(a, gs, memo) for a in n[1]]
-            r = self.conj(parts) if k == "and" else self.disj(parts)
-        elif k == "G":
-            r = TT if i in gs else FF
-        elif k in ("W", "R"):
-            a, b = self.gsub(n[1], gs, memo), self.gsub(n[2], gs, memo)
-            g = self.G(n[1] if k == "W" else n[2])
-            always = g if g in (TT, FF) else (TT if g in gs else FF)
-            r = self.disj([self.U(a, b) if k == "W" else self.M(a, b), always])
-        else:
-            r = self.make(k, [self.gsub(a, gs, memo) for a in n[1:]])
-        memo[i] = r
-        return r
+
+        def rule(i: int, n: tuple[Any, ...], rec: Callable[[int], int]) -> int | None:
+            k = n[0]
+            if k == "G":
+                return TT if i in gs else FF
+            if k in ("W", "R"):
+                a, b = rec(n[1]), rec(n[2])
+                g = self.G(n[1] if k == "W" else n[2])
+                always = g if g in (TT, FF) else (TT if g in gs else FF)
+                return self.disj([self.U(a, b) if k == "W" else self.M(a, b), always])
+            return None
+
+        return self._rewrite(i, memo, rule)
 
     def g_candidates(self, roots: Iterable[int]) -> list[int]:
         """The G-formulas a breakpoint jump may guess: G's, and ``G a`` of ``a W b`` and
@@ -325,46 +328,32 @@ class _Core:
 
     # [X]_nu and [Y]_mu of the Master Theorem, memoised per set.
     def nu(self, i: int, xs: frozenset[int], memo: dict[int, int]) -> int:
-        if i in memo:
-            return memo[i]
-        n = self.nodes[i]
-        k = n[0]
-        if k in ("tt", "ff", "lit"):
-            r = i
-        elif k in ("and", "or"):
-            parts = [self.nu(a, xs, memo) for a in n[1]]
-            r = self.conj(parts) if k == "and" else self.disj(parts)
-        elif k == "F":
-            r = TT if i in xs else FF
-        elif k == "U":
-            r = self.W(self.nu(n[1], xs, memo), self.nu(n[2], xs, memo)) if i in xs else FF
-        elif k == "M":
-            r = self.R(self.nu(n[1], xs, memo), self.nu(n[2], xs, memo)) if i in xs else FF
-        else:
-            r = self.make(k, [self.nu(a, xs, memo) for a in n[1:]])
-        memo[i] = r
-        return r
+        """``i[X]_nu``: ``F a`` is true if in ``xs``, ``a U b`` is ``a[X]_nu W b[X]_nu`` and
+        ``a M b`` is ``a[X]_nu R b[X]_nu`` if in ``xs``; all three are false otherwise."""
+        return self._rewrite(i, memo, self._guess_rule(
+            xs, {"F": TT, "U": self.W, "M": self.R}, {"F": FF, "U": FF, "M": FF}))
 
     def mu(self, i: int, ys: frozenset[int], memo: dict[int, int]) -> int:
-        if i in memo:
-            return memo[i]
-        n = self.nodes[i]
-        k = n[0]
-        if k in ("tt", "ff", "lit"):
-            r = i
-        elif k in ("and", "or"):
-            parts = [self.mu(a, ys, memo) for a in n[1]]
-            r = self.conj(parts) if k == "and" else self.disj(parts)
-        elif k == "G":
-            r = TT if i in ys else FF
-        elif k == "W":
-            r = TT if i in ys else self.U(self.mu(n[1], ys, memo), self.mu(n[2], ys, memo))
-        elif k == "R":
-            r = TT if i in ys else self.M(self.mu(n[1], ys, memo), self.mu(n[2], ys, memo))
-        else:
-            r = self.make(k, [self.mu(a, ys, memo) for a in n[1:]])
-        memo[i] = r
-        return r
+        """``i[Y]_mu``: ``G a``, ``a W b`` and ``a R b`` are true if in ``ys``; otherwise
+        ``G a`` is false, ``a W b`` is ``a[Y]_mu U b[Y]_mu`` and ``a R b`` is
+        ``a[Y]_mu M b[Y]_mu``."""
+        return self._rewrite(i, memo, self._guess_rule(
+            ys, {"G": TT, "W": TT, "R": TT}, {"G": FF, "W": self.U, "R": self.M}))
+
+    @staticmethod
+    def _guess_rule(guessed: frozenset[int], inside: dict[str, Any],
+                    outside: dict[str, Any]) -> _Rule:
+        """The rule of :meth:`nu` and :meth:`mu`: a formula of a kind in the tables becomes
+        ``inside[kind]`` when it is in ``guessed`` and ``outside[kind]`` otherwise, a constant
+        or a binary constructor applied to the rewritten operands."""
+
+        def rule(i: int, n: tuple[Any, ...], rec: Callable[[int], int]) -> int | None:
+            if n[0] not in inside:
+                return None
+            out = (inside if i in guessed else outside)[n[0]]
+            return out if isinstance(out, int) else int(out(rec(n[1]), rec(n[2])))
+
+        return rule
 
 
 # -- from automata.formula to the core ----------
@@ -469,10 +458,8 @@ class _Symbolic:
         connectives recurse with ``rec``; None for a temporal formula."""
         n = self.core.nodes[i]
         k = n[0]
-        if k == "tt":
-            return self.true
-        if k == "ff":
-            return self.false
+        if k in ("tt", "ff"):
+            return self.true if k == "tt" else self.false
         if k == "lit":
             v = self.bdd.var(f"{prefix}{n[1]}")
             return v if n[2] else ~v
@@ -789,17 +776,11 @@ def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
             return False
     for i in ys:
         n = core.nodes[i]
-        if n[0] == "G":
-            a = n[1]
+        if n[0] in ("G", "R"):
+            a = n[1] if n[0] == "G" else n[2]  # what holds almost always with G a, a' R a
             if core.kind(a) in _NU and a not in ys:
                 return False
             if core.kind(a) in _MU and a not in xs:
-                return False
-        if n[0] == "R":
-            b = n[2]
-            if core.kind(b) in _NU and b not in ys:
-                return False
-            if core.kind(b) in _MU and b not in xs:
                 return False
     return True
 
@@ -1262,234 +1243,6 @@ def _undominated(sym: _Symbolic, targets: list[_Acc], safety_gf: Any = None) -> 
     return keep
 
 
-# -- reductions ----------
-
-
-@dataclass
-class _Graph:
-    edges: list[list[tuple[Any, int]]]
-    eps: list[list[int]]
-    accepting: set[int]
-    initial_component: set[int]
-    initial: int
-    names: list[str]
-    #: accepting-component states whose safety part is true: their language is prefix
-    #: independent (only GF obligations remain)
-    free: set[int]
-
-
-def _trim(g: _Graph, bdd: Any) -> _Graph:
-    """Keep the states reachable from the initial state that can reach an accepting cycle."""
-    n = len(g.edges)
-    succ = {q: [t for _, t in g.edges[q]] + list(g.eps[q]) for q in range(n)}
-    from automata.ldba import _cyclic_sccs
-
-    good: set[int] = set()
-    for comp in _cyclic_sccs(succ):
-        if any(q in g.accepting for q in comp):
-            good |= set(comp)
-    pred: dict[int, list[int]] = {q: [] for q in range(n)}
-    for q, ts in succ.items():
-        for t in ts:
-            pred[t].append(q)
-    live = set(good)
-    todo = list(good)
-    while todo:
-        t = todo.pop()
-        for q in pred[t]:
-            if q not in live:
-                live.add(q)
-                todo.append(q)
-    reach = {g.initial} if g.initial in live else set()
-    todo = list(reach)
-    while todo:
-        q = todo.pop()
-        for t in succ[q]:
-            if t in live and t not in reach:
-                reach.add(t)
-                todo.append(t)
-    return _renumber(g, sorted(reach, key=lambda q: (q != g.initial, q)), bdd)
-
-
-def _renumber(g: _Graph, order: list[int], bdd: Any) -> _Graph:
-    new = {q: i for i, q in enumerate(order)}
-    edges = []
-    for q in order:
-        merged: dict[int, list[Any]] = {}
-        for guard, t in g.edges[q]:
-            if t in new:
-                merged.setdefault(new[t], []).append(guard)
-        edges.append([(_disjunction(gs), t) for t, gs in sorted(merged.items())])
-    eps = [sorted({new[t] for t in g.eps[q] if t in new}) for q in order]
-    return _Graph(
-        edges, eps,
-        {new[q] for q in g.accepting if q in new},
-        {new[q] for q in g.initial_component if q in new},
-        new.get(g.initial, 0),
-        [g.names[q] for q in order],
-        {new[q] for q in g.free if q in new},
-    )
-
-
-def _disjunction(guards: list[Any]) -> Any:
-    r = guards[0]
-    for guard in guards[1:]:
-        r = r | guard
-    return r
-
-
-def _bisimulation(g: _Graph, bdd: Any) -> _Graph:
-    """Merge bisimilar states (same component, acceptance, and successor blocks per letter)."""
-    n = len(g.edges)
-    block = [(q in g.initial_component, q in g.accepting) for q in range(n)]
-    ids: dict[Any, int] = {}
-    part = [ids.setdefault(b, len(ids)) for b in block]
-    keep: list[Any] = []  # references to the disjunctions below, so their nodes stay valid
-    # Disjunctions of guards into the same block, by the guards' nodes: the refinement
-    # rounds meet the same groups of edges again and again.
-    unions: dict[frozenset[int], int] = {}
-    while True:
-        sigs: dict[Any, int] = {}
-        new_part = []
-        for q in range(n):
-            merged: dict[int, list[Any]] = {}
-            for guard, t in g.edges[q]:
-                merged.setdefault(part[t], []).append(guard)
-            items = []
-            for b, gs in merged.items():
-                if len(gs) == 1:
-                    items.append((b, gs[0].node))
-                    continue
-                key = frozenset(x.node for x in gs)
-                u = unions.get(key)
-                if u is None:
-                    keep.append(_disjunction(gs))
-                    u = unions[key] = keep[-1].node
-                items.append((b, u))
-            sig = (part[q], frozenset(items), frozenset(part[t] for t in g.eps[q]))
-            new_part.append(sigs.setdefault(sig, len(sigs)))
-        if len(sigs) == len(set(part)):
-            part = new_part
-            break
-        part = new_part
-    reps: dict[int, int] = {}
-    for q in range(n):
-        reps.setdefault(part[q], q)
-    if len(reps) == n:
-        return g
-    rep_of = [reps[part[q]] for q in range(n)]
-    edges = [[(guard, rep_of[t]) for guard, t in g.edges[q]] for q in range(n)]
-    eps = [[rep_of[t] for t in g.eps[q]] for q in range(n)]
-    free = {rep_of[q] for q in g.free}  # bisimilar states have the same language
-    g2 = _Graph(edges, eps, g.accepting, g.initial_component, rep_of[g.initial], g.names, free)
-    return _renumber(g2, sorted(set(rep_of), key=lambda q: (q != g2.initial, q)), bdd)
-
-
-def _skip_prefix_independent(g: _Graph, bdd: Any) -> _Graph:
-    """An initial-component state that loops on every letter and has a single jump, to a
-    target whose language is prefix independent (safety part true), accepts exactly that
-    target's language: let the target take its place."""
-    changed = False
-    for q in sorted(g.initial_component):
-        if len(g.eps[q]) != 1 or g.eps[q][0] not in g.free:
-            continue
-        loops = [guard for guard, t in g.edges[q] if t == q]
-        if len(loops) != 1 or loops[0] != bdd.true or len(g.edges[q]) != 1:
-            continue
-        target = g.eps[q][0]
-        for p in range(len(g.edges)):
-            g.edges[p] = [(guard, target if t == q else t) for guard, t in g.edges[p]]
-            g.eps[p] = [target if t == q else t for t in g.eps[p]]
-        if g.initial == q:
-            g.initial = target
-        g.edges[q], g.eps[q] = [], []
-        changed = True
-    if not changed:
-        return g
-    return _trim(g, bdd)
-
-
-def graph_of(ldba: LDBA) -> _Graph:
-    """The mutable graph form of an LDBA, for the reductions."""
-    acc_true = {q for q in range(ldba.n_states) if q not in ldba.initial_component
-                and ldba.state_name(q).startswith("tt ;")}
-    return _Graph(
-        [[(e.guard, e.target) for e in es] for es in ldba.edges],
-        [list(t) for t in ldba.epsilon],
-        set(ldba.accepting), set(ldba.initial_component), ldba.initial,
-        [ldba.state_name(q) for q in range(ldba.n_states)], acc_true,
-    )
-
-
-def _thin_acceptance(g: _Graph) -> _Graph:
-    """Make an accepting state non-accepting when every cycle through it also passes through
-    another accepting state: a run visits it infinitely often only if it visits those
-    infinitely often, so the accepting runs are exactly the same (same graph, same runs, so
-    no effect on the product with an MDP). Rounds completed on entering a state whose only
-    way back passes an accepting state then merge with their non-accepting twins."""
-    acc = set(g.accepting)
-    succ = [sorted({t for _, t in es}) for es in g.edges]
-    for q in sorted(acc, reverse=True):
-        blocked = acc - {q}
-        seen: set[int] = set()
-        todo = [t for t in succ[q] if t not in blocked]
-        on_cycle = False
-        while todo:
-            p = todo.pop()
-            if p == q:
-                on_cycle = True
-                break
-            if p in seen:
-                continue
-            seen.add(p)
-            todo.extend(t for t in succ[p] if t not in blocked and t not in seen)
-        if not on_cycle:
-            acc.discard(q)
-    if acc == g.accepting:
-        return g
-    return _Graph(g.edges, g.eps, acc, g.initial_component, g.initial, g.names, g.free)
-
-
-def reduce_graph(g: _Graph, bdd: Any) -> _Graph:
-    """The language-preserving reductions: trim, thin the accepting set, merge bisimilar
-    states, skip waiting states."""
-    # Merge first: a state on no cycle can then still join an accepting twin (``a & G a``
-    # with ``G a``) before thinning takes its mark and lets it join a non-accepting one.
-    minimal: list[_Graph] = []  # a graph the last merge left unchanged: nothing to merge
-
-    def merge(h: _Graph) -> _Graph:
-        if minimal and h is minimal[0]:
-            return h
-        r = _bisimulation(h, bdd)
-        minimal[:] = [r] if r is h else []
-        return r
-
-    g = merge(_trim(g, bdd))
-    g = merge(_thin_acceptance(g))
-    g = _skip_prefix_independent(g, bdd)
-    return merge(_thin_acceptance(g))
-
-
-def ldba_of(g: _Graph, template: LDBA) -> LDBA:
-    """An LDBA from a graph, with the propositions, manager and ``good_for_mdps`` mark of
-    ``template`` (the reductions keep an automaton good for MDPs)."""
-    if not g.edges:
-        return LDBA(template.aps, 0, ((),), ((),), frozenset(), frozenset(), template.bdd,
-                    ("ff",), template.name, good_for_mdps=template.good_for_mdps)
-    return LDBA(
-        aps=template.aps,
-        initial=g.initial,
-        edges=tuple(tuple(Edge(guard, t) for guard, t in es) for es in g.edges),
-        epsilon=tuple(tuple(e) for e in g.eps),
-        accepting=frozenset(g.accepting),
-        initial_component=frozenset(g.initial_component),
-        bdd=template.bdd,
-        state_names=tuple(g.names),
-        name=template.name,
-        good_for_mdps=template.good_for_mdps,
-    )
-
-
 # -- entry point ----------
 
 
@@ -1576,8 +1329,7 @@ def _translate_one(
         sys.setrecursionlimit(old_limit)
     bdd = sym.bdd
     if start < 0:  # the formula is unsatisfiable: no state at all is the smallest automaton
-        empty = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                     str(phi), good_for_mdps=True)
+        empty = LDBA.empty(aps, bdd, str(phi), good_for_mdps=True)
         return empty.n_states, lambda: empty, builder.jumped
     from automata.syntax import to_text
 
@@ -1586,18 +1338,17 @@ def _translate_one(
             if isinstance(k, _Acc) and k.safety == sym.true}  # GF-only: prefix independent
     # Names are the builder's state numbers until the reductions are done: only the states
     # that survive them are described (describing a state costs BDD walks).
-    g = _Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
-               [str(q) for q in range(len(builder.keys))], free)
+    g = Graph(builder.edges, builder.eps, builder.accepting, builder.initial_component, start,
+              [str(q) for q in range(len(builder.keys))], free)
     if reduce:
         g = reduce_graph(g, bdd)
 
     def finish() -> LDBA:
-        g.names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
+        names = [_describe(builder, builder.keys[int(q)]) for q in g.names]
         # both constructions are built to be good for MDPs (as SEJK16's): the mark that lets
         # the verifier resolve the jumps by maximising
-        template = LDBA(tuple(aps), 0, ((),), ((),), frozenset(), frozenset(), bdd, ("ff",),
-                        str(phi), good_for_mdps=True)
-        return ldba_of(g, template)
+        template = LDBA.empty(aps, bdd, str(phi), good_for_mdps=True)
+        return ldba_of(dataclasses.replace(g, names=names), template)
 
     return max(len(g.edges), 1), finish, builder.jumped  # ldba_of's empty automaton: 1
 

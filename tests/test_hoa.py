@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from test_gfm import GUESS as COIN_GUESS
 
 from automata import formula as fm
-from automata.hoa import from_hoa, to_hoa
+from automata.hoa import from_hoa, ldba_from_buchi, to_hoa
 from automata.ldba import LDBA, LDBAError, check_ldba, new_manager
 from automata.semantics import evaluate
 from automata.syntax import parse, to_text
@@ -523,32 +523,56 @@ def test_not_limit_deterministic():
     assert "not limit-deterministic: state 0 has overlapping edges to state 0 and state 1" in msg
 
 
-@pytest.mark.parametrize("text, where, words", [
-    (GOOD.replace("[0] 1\n", "[0] 1 $\n"), "x.hoa:10:7:", "unexpected character '$'"),
-    (GOOD.replace('"a"', '"a'), "x.hoa:4:7:", "unterminated string"),
-    (GOOD.replace("--BODY--", "/* oops\n--BODY--"), "x.hoa:7:1:", "unterminated comment"),
-    (GOOD.replace("[0] 1\n", "[0] 1\n--ABORT--\n"), "x.hoa:11:1:", "aborted"),
-    (GOOD.replace("[0] 1\n", "[0 &] 1\n"), "x.hoa:10:5:", "expected a label expression"),
-    (GOOD.replace("[0] 1\n", "[0] 1 & 0\n"), "x.hoa:10:7:", "universal branching"),
-    (GOOD + "HOA: v1", "x.hoa:14:1:", "single automaton"),
-    (GOOD.replace("[0] 1\n", "[0] 7\n"), "x.hoa:10:5:", "state 7 does not exist"),
-    (GOOD.replace("State: 1 {0}", "State: 0 {0}"), "x.hoa:11:8:", "defined twice"),
-    (GOOD.replace("{0}", "{3}"), "x.hoa:11:11:", "acceptance set 3 does not exist"),
-    (GOOD.replace("States: 2", "States: 2\nStates: 2"), "x.hoa:3:1:", "appears twice"),
-    (GOOD.replace("States: 2", "Weird: 2"), "x.hoa:2:1:", "unsupported header Weird:"),
-    (GOOD.replace("HOA: v1", "HOA: v2"), "x.hoa:1:6:", "unsupported HOA version"),
-    (GOOD.replace('AP: 1 "a"', 'AP: 2 "a"'), "x.hoa:4:5:", "declares 2 atomic propositions"),
-    (GOOD.replace('"a"', '"a & b"'), "x.hoa:4:7:", "not a single atomic proposition"),
-    (GOOD.replace('"a"', '"P(S1) <"'), "x.hoa:4:7:", 'AP 0 "P(S1) <" is not an iLTL'),
-    (GOOD.replace("Start: 0", "Start: 0\nAlias: @x @y"), "x.hoa:4:11:", "alias @y is not"),
-    (GOOD.replace("[0] 1\n", "1\n"), "x.hoa:8:1:", "mixes labeled and unlabeled"),
-    (GOOD.replace("State: 1 {0}\n[0] 1", "State: 1 {0}\n1"), "x.hoa:11:1:",
-     "exactly 2^1 = 2 edges"),
-    (GOOD.replace("State: 1 {0}", "State: [0] 1 {0}"), "x.hoa:12:1:", "has a state label"),
-])
+# Syntax errors: each row edits GOOD (``old`` becomes ``new``; ``\n`` is a newline) and gives
+# where the error is reported and words of its message, separated by " | ".
+SYNTAX_ERRORS = r"""
+[0] 1\n                | [0] 1 $\n               | x.hoa:10:7:  | unexpected character '$'
+"a"                    | "a                      | x.hoa:4:7:   | unterminated string
+--BODY--               | /* oops\n--BODY--       | x.hoa:7:1:   | unterminated comment
+[0] 1\n                | [0] 1\n--ABORT--\n      | x.hoa:11:1:  | aborted
+[0] 1\n                | [0 &] 1\n               | x.hoa:10:5:  | expected a label expression
+[0] 1\n                | [0] 1 & 0\n             | x.hoa:10:7:  | universal branching
+--END--\n              | --END--\nHOA: v1        | x.hoa:14:1:  | single automaton
+[0] 1\n                | [0] 7\n                 | x.hoa:10:5:  | state 7 does not exist
+State: 1 {0}           | State: 0 {0}            | x.hoa:11:8:  | defined twice
+{0}                    | {3}                     | x.hoa:11:11: | acceptance set 3 does not exist
+States: 2              | States: 2\nStates: 2    | x.hoa:3:1:   | appears twice
+States: 2              | Weird: 2                | x.hoa:2:1:   | unsupported header Weird:
+HOA: v1                | HOA: v2                 | x.hoa:1:6:   | unsupported HOA version
+AP: 1 "a"              | AP: 2 "a"               | x.hoa:4:5:   | declares 2 atomic propositions
+"a"                    | "a & b"                 | x.hoa:4:7:   | not a single atomic proposition
+"a"                    | "P(S1) <"               | x.hoa:4:7:   | AP 0 "P(S1) <" is not an iLTL
+Start: 0               | Start: 0\nAlias: @x @y  | x.hoa:4:11:  | alias @y is not
+[0] 1\n                | 1\n                     | x.hoa:8:1:   | mixes labeled and unlabeled
+State: 1 {0}\n[0] 1    | State: 1 {0}\n1         | x.hoa:11:1:  | exactly 2^1 = 2 edges
+State: 1 {0}           | State: [0] 1 {0}        | x.hoa:12:1:  | has a state label
+"""
+
+
+def _syntax_errors() -> list[tuple[str, str, str]]:
+    rows = []
+    for line in SYNTAX_ERRORS.strip().splitlines():
+        old, new, where, words = (cell.strip().replace("\\n", "\n") for cell in line.split(" | "))
+        assert old in GOOD, old
+        rows.append((GOOD.replace(old, new), where, words))
+    return rows
+
+
+@pytest.mark.parametrize("text, where, words", _syntax_errors())
 def test_syntax_errors_name_the_position(text, where, words):
     msg = error(text)
     assert msg.startswith(where) and words in msg, msg
+
+
+def test_ldba_from_buchi_builds_what_from_hoa_reads():
+    bdd = new_manager(1)
+    a = bdd.var("a0")
+    edges = [[(bdd.true, 0), (a, 1)], [(a, 1)]]  # GOOD's edges: 0 waits, then jumps into G a
+    aut = ldba_from_buchi([parse("a")], bdd, 0, edges, {1}, names=["0", "1"])
+    assert to_hoa(aut) == to_hoa(from_hoa(GOOD))
+    assert aut.epsilon == ((1,), ()) and aut.initial_component == {0}
+    with pytest.raises(LDBAError, match="not semi-deterministic: state 1 has overlapping"):
+        ldba_from_buchi([parse("a")], bdd, 0, [[(a, 1)], [(a, 1), (bdd.true, 0)]], {1})
 
 
 def test_non_string_input():

@@ -147,10 +147,9 @@ def _core_to_formula(core, i, aps):
     """Back from the translator's internal NNF to a Formula, for the evaluator."""
     n = core.nodes[i]
     k = n[0]
-    if k == "tt":
-        return fm.TRUE
-    if k == "ff":
-        return fm.FALSE
+    constants = {"tt": fm.TRUE, "ff": fm.FALSE}
+    if k in constants:
+        return constants[k]
     if k == "lit":
         return aps[n[1]] if n[2] else ~aps[n[1]]
     if k in ("and", "or"):
@@ -256,7 +255,7 @@ def test_thinned_acceptance_keeps_every_accepting_cycle():
     # Brute force over small random graphs: a cycle (simple or not) visits an accepting state
     # before thinning iff it does after, so exactly the same runs are accepting.
     from automata.ldba import new_manager
-    from automata.translator import _Graph, _thin_acceptance
+    from automata.reductions import Graph, thin_acceptance
 
     bdd = new_manager(1)
     rng = np.random.default_rng(8)
@@ -265,9 +264,9 @@ def test_thinned_acceptance_keeps_every_accepting_cycle():
         succ = [sorted(set(rng.integers(0, n, size=int(rng.integers(0, 3))).tolist()))
                 for _ in range(n)]
         acc = {q for q in range(n) if rng.random() < 0.5}
-        g = _Graph([[(bdd.true, t) for t in ts] for ts in succ], [[] for _ in range(n)],
-                   set(acc), set(), 0, [str(q) for q in range(n)], set())
-        thin = _thin_acceptance(g).accepting
+        g = Graph([[(bdd.true, t) for t in ts] for ts in succ], [[] for _ in range(n)],
+                  set(acc), set(), 0, [str(q) for q in range(n)], set())
+        thin = thin_acceptance(g).accepting
         assert thin <= acc
 
         # Every cycle is a union of simple cycles sharing states; a set of states meets the

@@ -29,16 +29,9 @@ REGIONS = {"hazard": ("tiger-left", "0"), "goal": ("s2",)}
 def tiny_model() -> POMDP:
     """Four states with a dash and a digit name; regions hazard and goal."""
     n = len(STATES)
-    return POMDP.create(
-        STATES,
-        ["stay"],
-        ["o"],
-        np.eye(n)[None, :, :],
-        np.ones((n, 1)),
-        np.zeros(n),
-        0.95,
-        regions=REGIONS,
-    )
+    # one action that keeps every state, one observation, no reward
+    return POMDP.create(STATES, ["stay"], ["o"], T=np.eye(n)[None, :, :], Z=np.ones((n, 1)),
+                        R=np.zeros(n), discount=0.95, regions=REGIONS)
 
 
 # -- expressions ------------------------------------------------------------------------------
