@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from toolkit.errors import IltlError, ModelError
+from toolkit.belief import bayes_actions, sparse_successors
+from toolkit.errors import ModelError, ProductError
 from toolkit.model import POMDP
 
 if TYPE_CHECKING:
@@ -36,10 +37,6 @@ if TYPE_CHECKING:
 
 #: The automaton state standing for the LDBA's implicit rejecting sink.
 SINK = -1
-
-
-class ProductError(IltlError, ValueError):
-    """A product built from mismatched parts, or an action not enabled where it is used."""
 
 
 class EpsilonMove(NamedTuple):
@@ -193,9 +190,12 @@ class Product:
     def successors(self, b: np.ndarray, q: int, action: int) -> ProductSuccessors:
         """All successors of ``(b, q)`` under product action ``action``, sparse in observations.
 
-        Only the states in the support of the predicted belief are touched, so this is fast on
-        large sparse models (Tag, RockSample). Beliefs are exact Bayes updates (in floating
-        point); nothing is merged here.
+        The Bayes updates are :func:`toolkit.belief.sparse_successors` on a batch of one
+        (eq. "belief update"): only the states in the support of the predicted belief are
+        touched, so this is fast on large sparse models (Tag, RockSample). Beliefs are exact
+        Bayes updates in floating point, values below the smallest normal double flushed to
+        0 (as the exact verifier has them); nothing is merged here. An observation whose
+        probability underflows to 0 is left out.
         """
         model = self.model
         a = int(action)
@@ -213,16 +213,12 @@ class Product:
         if a < 0:
             raise ProductError(f"action {a} out of range 0..{self.n_actions - 1}")
         q_next = int(self.automaton_step(q, b[None, :])[0]) if q != SINK else SINK
-        pred = np.asarray(b @ model.T[a]).ravel()
-        idx = np.flatnonzero(pred > 0)
-        joint = pred[idx, None] * model.Z[a][idx, :]  # (support, O)
-        prob = joint.sum(axis=0)
-        obs = np.flatnonzero(prob > 0)
-        p = prob[obs]
-        beliefs = np.zeros((obs.size, model.n_states))
-        beliefs[:, idx] = (joint[:, obs] / p).T
+        u = sparse_successors(b[None, :], bayes_actions(model)[a])
+        n = u.observations.size
+        beliefs = np.zeros((n, model.n_states))
+        beliefs[np.repeat(np.arange(n), np.diff(u.ptr)), u.cols] = u.vals
         return ProductSuccessors(
-            p / p.sum(), beliefs, np.full(obs.size, q_next, dtype=np.int64), obs.astype(np.int64)
+            u.normalised(), beliefs, np.full(n, q_next, dtype=np.int64), u.observations
         )
 
 

@@ -26,6 +26,7 @@ from typing import Literal
 
 import numpy as np
 
+from toolkit.belief import bayes_actions, observation_probabilities, update_rows
 from toolkit.errors import ModelError
 from toolkit.model import POMDP
 from toolkit.product import SINK, Product
@@ -153,13 +154,10 @@ class ProductSampler:
     def _bayes(
         self, B: np.ndarray, a: int, obs: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Filter-model Bayes updates of rows ``B`` after ``a``, ``obs``, and their normalisers."""
-        f = self.filter
-        pred = np.asarray(B @ f.T[a])
-        un = pred * f.Z[a][:, obs].T
-        norm = un.sum(axis=1)
-        safe = np.where(norm > 0, norm, 1.0)
-        return un / safe[:, None], norm
+        """Filter-model Bayes updates of rows ``B`` after ``a``, ``obs``, and their normalisers
+        (:func:`toolkit.belief.update_rows`: zero rows where the probability is 0)."""
+        out = update_rows(bayes_actions(self.filter)[a], B, a, obs)
+        return out.beliefs, out.probabilities
 
     # -- the two kinds of successors ---------------------------------------------------------
 
@@ -213,9 +211,7 @@ class ProductSampler:
         A = self.product.n_model_actions
         if action >= A:
             return self._epsilon(B, Q, action, 1)
-        f = self.filter
-        pred = np.asarray(B @ f.T[action])
-        P = pred @ f.Z[action]  # (N, O)
+        P = observation_probabilities(self.filter, B, action)  # (N, O)
         pair, obs = np.nonzero(P > 0)
         beliefs, norm = self._bayes(B[pair], action, obs)
         q_next = self._q_next(B, Q)

@@ -42,7 +42,8 @@ Supports and floating point
     ``beliefs`` of a :class:`BeliefGraph` keep it as an explicit zero). Propositions about the
     support -- ``b[s] > 0``, ``P(S) > 0``, ``b[s] <= 0``, ``P(S) >= 1``, ``P(S) < 1``,
     ``entropy(b) > 0``, nonnegative combinations of these (:mod:`automata.labels`) -- are
-    decided from it. Values are Bayes updates in double precision. A batch whose values cannot
+    decided from it. Values are Bayes updates in double precision, by the toolkit's one
+    Bayes kernel (:func:`toolkit.belief.sparse_successors`). A batch whose values cannot
     underflow in an update (the float support is then the structural one) takes the plain
     update; any other batch takes one that propagates the support structurally and sets values
     below the smallest normal double (about ``2.2e-308``) to 0 inside the support (kept, they
@@ -77,7 +78,8 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import scipy.sparse as sp
 
-from toolkit.errors import IltlError
+from toolkit.belief import TINY, BayesAction, bayes_actions, sparse_successors
+from toolkit.errors import IltlError, VerificationError
 from toolkit.policy import Controller, PolicyError, as_controller
 from toolkit.product import SINK, Product
 from verification.mdp import (
@@ -105,10 +107,6 @@ __all__ = [
 
 #: Beliefs expanded together (one vectorised Bayes update per action and batch).
 _BATCH = 256
-
-
-class VerificationError(IltlError, ValueError):
-    """Bad verification settings (budgets, tolerance) or a graph that cannot be analysed."""
 
 
 class ExplorationProgress(NamedTuple):
@@ -309,8 +307,8 @@ def _components(mdp: FiniteMDP, nondeterministic: bool) -> list[np.ndarray]:
 
 #: The smallest normal double. Below it floating point has lost its relative precision: a
 #: belief value that falls below it is set to 0 (the state stays in the structural support;
-#: see the module docstring).
-_TINY = float(np.finfo(float).tiny)
+#: see the module docstring and :mod:`toolkit.belief`).
+_TINY = TINY
 
 
 #: The automaton state of the one node that stands for every product state whose automaton
@@ -329,41 +327,10 @@ def automaton_verdicts(ldba: Any) -> tuple[frozenset[int], frozenset[int]]:
     accepting state on a cycle -- no run from there is accepting. Exploration does not expand
     such nodes: they become the one accepting (:data:`ACCEPT`) or rejecting (:data:`SINK`)
     node, which is exact, and lets the lower bound grow before the whole graph is explored.
+    Both are the LDBA's own cached analyses (:attr:`~automata.ldba.LDBA.universal_states`,
+    :meth:`~automata.ldba.LDBA.dead_states`).
     """
-    import networkx as nx
-
-    bdd = ldba.bdd
-    n = ldba.n_states
-    U = set(ldba.accepting)
-    changed = True
-    while changed:
-        changed = False
-        for q in sorted(U):
-            cover = bdd.false
-            ok = True
-            for e in ldba.edges[q]:
-                if e.guard == bdd.false:
-                    continue
-                if e.target not in U:
-                    ok = False
-                    break
-                cover = cover | e.guard
-            if not ok or cover != bdd.true or ldba.epsilon[q]:
-                U.discard(q)
-                changed = True
-    G = nx.DiGraph()
-    G.add_nodes_from(range(n))
-    for q in range(n):
-        G.add_edges_from((q, e.target) for e in ldba.edges[q] if e.guard != bdd.false)
-        G.add_edges_from((q, t) for t in ldba.epsilon[q])
-    on_cycle = set()
-    for comp in nx.strongly_connected_components(G):
-        if len(comp) > 1 or any(G.has_edge(q, q) for q in comp):
-            on_cycle |= comp & set(ldba.accepting)
-    alive = set(on_cycle)
-    for q in on_cycle:
-        alive |= nx.ancestors(G, q)
-    return frozenset(U), frozenset(range(n)) - frozenset(alive)
+    return ldba.universal_states, ldba.dead_states()
 
 
 # -- belief keys ----------------------------------------------------------------------------------
@@ -396,16 +363,19 @@ def _sparse_keys(ptr: np.ndarray, cols: np.ndarray, vals: np.ndarray, tolerance:
     structural support and ``vals`` the values there (0 where the double underflowed). The
     key holds the support and each entry's bucket (``tolerance > 0``) or its bits."""
     vals = np.ascontiguousarray(vals, dtype=float)
-    if tolerance > 0:
-        codes = np.full(vals.size, _ZERO_CODE, dtype=np.int64)
-        pos = vals > 0
-        width = math.log1p(max(tolerance, _BUCKET))
-        codes[pos] = np.floor(np.log(vals[pos]) / width).astype(np.int64)
-    else:
-        codes = vals.view(np.int64)
     data = np.empty((cols.size, 2), dtype=np.int64)
     data[:, 0] = cols
-    data[:, 1] = codes
+    if tolerance > 0:
+        width = math.log1p(max(tolerance, _BUCKET))
+        pos = vals > 0
+        if pos.all():
+            data[:, 1] = np.floor(np.log(vals) / width)
+        else:
+            codes = np.full(vals.size, _ZERO_CODE, dtype=np.int64)
+            codes[pos] = np.floor(np.log(vals[pos]) / width).astype(np.int64)
+            data[:, 1] = codes
+    else:
+        data[:, 1] = vals.view(np.int64)
     buf = data.tobytes()
     b = (np.asarray(ptr, dtype=np.int64) * 16).tolist()
     return [buf[s:e] for s, e in zip(b[:-1], b[1:], strict=True)]
@@ -500,6 +470,8 @@ class _Store:
         the same support (their keys are equal): bitwise equal values, or values within the
         relative tolerance and the same letter (a merge never changes a label). Merges of
         unequal values are counted."""
+        if val_a.tobytes() == val_b.tobytes():  # the common case: the same belief
+            return True
         d = _difference(val_a, val_b)
         if d == 0:
             return True
@@ -509,13 +481,9 @@ class _Store:
         self.largest = max(self.largest, d)
         return True
 
-    def find(self, key: _Key, val: np.ndarray, own: Callable[[], int]) -> int:
-        """The node of ``key`` (which holds the support) that the belief with values ``val``
-        and letter ``own()`` joins; -1 if the key is new, -2 if it is taken by beliefs it
-        does not join."""
-        i = self.index.get(key, -1)
-        if i < 0 or self.tol == 0:
-            return i
+    def find(self, key: _Key, i: int, val: np.ndarray, own: Callable[[], int]) -> int:
+        """The node of ``key`` (which holds the support; ``i = index[key]``) that the belief
+        with values ``val`` and letter ``own()`` joins, or -2 if it joins none of them."""
         for j in (i, *self.collisions.get(key, ())):
             if self.joins(self.bval[j], val, functools.partial(self.letter, j), own):
                 return j
@@ -535,6 +503,25 @@ class _Store:
         self.depth.append(depth)
         return i
 
+    def rows(self, ids: list[int]) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray],
+                                            np.ndarray, np.ndarray | None]:
+        """The beliefs of ``ids``: csr arrays ``(indptr, indices, data)`` whose pattern is
+        the structural support, the same dense, and the support mask when some proposition
+        is decided from the support (else None)."""
+        idx = [self.bidx[i] for i in ids]
+        ptr = np.zeros(len(ids) + 1, dtype=np.int64)
+        np.cumsum([a.size for a in idx], out=ptr[1:])
+        cols = np.concatenate(idx)
+        vals = np.concatenate([self.bval[i] for i in ids])
+        rr = np.repeat(np.arange(len(ids)), np.diff(ptr))
+        B = np.zeros((len(ids), self.n_states))
+        B[rr, cols] = vals
+        mask = None
+        if self.support_rules:
+            mask = np.zeros((len(ids), self.n_states), dtype=bool)
+            mask[rr, cols] = True
+        return (ptr, cols, vals), B, mask
+
     def sparse(self, ids: list[int], n_states: int) -> sp.csr_array:
         """The beliefs of ``ids`` as rows of a csr array whose pattern is the structural
         support (explicit zeros where the value underflowed)."""
@@ -549,14 +536,6 @@ def _mask(idx: np.ndarray, n_states: int) -> np.ndarray:
     m = np.zeros((1, n_states), dtype=bool)
     m[0, idx] = True
     return m
-
-
-def _support_mask(Bs: sp.csr_array) -> np.ndarray:
-    """The boolean ``(n, S)`` support of the rows of a csr array: its pattern, zeros kept."""
-    n, S = Bs.shape
-    mask = np.zeros((n, S), dtype=bool)
-    mask[np.repeat(np.arange(n), np.diff(Bs.indptr)), Bs.indices] = True
-    return mask
 
 
 def _policy_actions(controller: Controller, B: np.ndarray, Q: np.ndarray,
@@ -586,37 +565,6 @@ def _policy_actions(controller: Controller, B: np.ndarray, Q: np.ndarray,
             f"({type(e).__name__}: {e}); is it a policy for another model?") from e
 
 
-class _ActionData:
-    """One model action as the Bayes update needs it."""
-
-    def __init__(self, T: Any, Z: np.ndarray, Zs: sp.csr_array | None = None) -> None:
-        self.T = T  # (S, S), dense or sparse
-        self.Z = np.asarray(Z)  # (S, O)
-        self.Zs = sp.csr_array(Z) if Zs is None else Zs
-        scale = _min_positive(T) * _min_positive(Z)
-        #: Beliefs whose values are all at least ``floor`` cannot underflow in this update:
-        #: ``floor * min T * min Z >= 4 * tiny`` over the positive entries.
-        self.floor = 4 * _TINY / scale if scale > 0 else math.inf
-
-    @functools.cached_property
-    def Ts(self) -> sp.csr_array:
-        """T as csr (for the structural update only)."""
-        return sp.csr_array(self.T)
-
-    @functools.cached_property
-    def Tpat(self) -> sp.csr_array:
-        """The pattern of T: 1 where ``T > 0``."""
-        Ts = self.Ts
-        return sp.csr_array(((Ts.data > 0).astype(float), Ts.indices, Ts.indptr),
-                            shape=Ts.shape)
-
-
-def _min_positive(M: Any) -> float:
-    data = M.data if sp.issparse(M) else np.asarray(M).ravel()
-    pos = data[data > 0]
-    return float(pos.min()) if pos.size else 1.0
-
-
 @dataclasses.dataclass
 class _Context:
     """What one exploration works with, and the choices and edges it has made so far."""
@@ -625,7 +573,7 @@ class _Context:
     controller: Controller | None
     store: _Store
     qmap: np.ndarray  # automaton state -> itself, or SINK / ACCEPT when decided
-    actions: list[_ActionData]
+    actions: tuple[BayesAction, ...]
     dense_T: bool
     done: list[int] = dataclasses.field(default_factory=list)
     choice_node: list[int] = dataclasses.field(default_factory=list)
@@ -635,13 +583,12 @@ class _Context:
     e_prob: list[np.ndarray] = dataclasses.field(default_factory=list)
     e_obs: list[np.ndarray] = dataclasses.field(default_factory=list)
 
-    @property
-    def by_verifier(self) -> bool:
-        return self.controller is None or self.controller.epsilon_by_verifier
-
-    @property
-    def has_memory(self) -> bool:
-        return self.controller is not None and self.controller.has_memory
+    def __post_init__(self) -> None:
+        self.n_actions = self.product.model.n_actions
+        ctl = self.controller
+        self.by_verifier = ctl is None or ctl.epsilon_by_verifier
+        #: The controller's memory update, or None when it has no memory.
+        self.next_memory = ctl.next_memory if ctl is not None and ctl.has_memory else None
 
 
 def _explore(
@@ -666,7 +613,7 @@ def _explore(
     qmap[sorted(dead)] = SINK
     qmap[sorted(universal)] = ACCEPT
     ctx = _Context(product, controller, _Store(tol, product), qmap,
-                   [_ActionData(model.T[a], model.Z[a]) for a in range(model.n_actions)],
+                   bayes_actions(model),
                    not any(sp.issparse(t) for t in model.T))
     store = ctx.store
     p0 = np.asarray(product.initial_belief, dtype=float)
@@ -706,56 +653,61 @@ def _expand_batch(ctx: _Context, batch: list[int], pending: deque[int], max_node
     """Expand the nodes of ``batch`` (one vectorised Bayes update per action); True when the
     node budget stopped it (the rest of the batch goes back to ``pending``)."""
     store, product = ctx.store, ctx.product
-    S, A = product.model.n_states, product.model.n_actions
-    Bs = store.sparse(batch, S)
-    B = Bs.toarray()
+    A = ctx.n_actions
+    rows_b, B, mask = store.rows(batch)
     Q = np.array([store.q[i] for i in batch], dtype=np.int64)
     mems = [store.mem[i] for i in batch]
     # delta(q, L(b)): the label of the belief being left, support propositions decided from
     # the structural support; decided states mapped.
-    letters = product.letters(B, _support_mask(Bs) if store.support_rules else None)
+    letters = product.letters(B, mask)
     store.letters.update(zip(batch, letters.tolist(), strict=True))
-    q_next = ctx.qmap[product.ldba.step_batch(Q, letters)]
+    q_next = ctx.qmap[product.ldba.step_batch(Q, letters)].tolist()
     if ctx.controller is None:
-        acts_per = [list(range(A)) + list(product.epsilon_actions_at(int(q))) for q in Q]
+        acts_per = [list(range(A)) + list(product.epsilon_actions_at(q)) for q in Q.tolist()]
     else:
-        pol = _policy_actions(ctx.controller, B, Q, mems)
-        acts_per = [[int(a)] + (list(product.epsilon_actions_at(int(q))) if ctx.by_verifier
-                                and a < A else []) for a, q in zip(pol, Q, strict=True)]
-    mins = np.minimum.reduceat(Bs.data, Bs.indptr[:-1])
-    upd = {a: _bayes_batch(Bs, B if ctx.dense_T else None, mins, rows, ctx.actions[a],
-                           store.tol)
+        pol = _policy_actions(ctx.controller, B, Q, mems).tolist()
+        acts_per = [[a] + (list(product.epsilon_actions_at(q)) if ctx.by_verifier and a < A
+                           else []) for a, q in zip(pol, Q.tolist(), strict=True)]
+    upd = {a: _bayes_batch(rows_b, B if ctx.dense_T else None, rows, ctx.actions[a], store.tol)
            for a in range(A) if (rows := [r for r, acts in enumerate(acts_per) if a in acts])}
+    lost = frozenset().union(*(u.lost for u in upd.values()))
     letters_of = _SuccessorLetters(store, upd)
     for r, i in enumerate(batch):
-        if any(r in upd[a].lost for a in acts_per[r] if a < A):
+        if lost and r in lost:  # rows are in an update only with its action: r is lost here
             store.lost.append(i)  # a successor cannot be computed: stays frontier
             continue
         saved = store.merged, store.largest
-        plan, cand = _plan_node(ctx, upd, letters_of, r, i, int(q_next[r]), mems[r],
-                                acts_per[r])
+        plan, cand = _plan_node(ctx, upd, letters_of, r, i, q_next[r], mems[r], acts_per[r])
         if len(store) + len(cand) > max_nodes:
             store.merged, store.largest = saved
             pending.extendleft(reversed(batch[r:]))  # unexpanded: frontier
             return True
-        _commit(ctx, pending, i, plan, cand)
+        _commit(ctx, pending, letters_of, i, plan, cand)
     return False
 
 
 class _SuccessorLetters:
     """The letters of the successors in a batch's updates, computed per action when a merge
-    check first needs one (one vectorised labelling of all of that action's successors)."""
+    check first needs one (one vectorised labelling of all of that action's successors).
+    A successor's letter source is ``(a, j)`` (successor ``j`` of action ``a``'s update) or
+    ``(-1, i)`` (the belief of node ``i``, after an epsilon-action)."""
 
     def __init__(self, store: _Store, upd: dict[int, _Updates]) -> None:
         self.store, self.upd = store, upd
         self.done: dict[int, np.ndarray] = {}
 
-    def get(self, a: int, j: int) -> int:
+    def get(self, src: tuple[int, int]) -> int:
+        a, j = src
+        if a < 0:
+            return self.store.letter(j)
         if a not in self.done:
             self.done[a] = _update_letters(self.store, self.upd[a])
         return int(self.done[a][j])
 
-    def known(self, a: int, j: int) -> int | None:
+    def known(self, src: tuple[int, int]) -> int | None:
+        a, j = src
+        if a < 0:
+            return self.store.letter(j)
         got = self.done.get(a)
         return None if got is None else int(got[j])
 
@@ -782,9 +734,8 @@ def _update_letters(store: _Store, u: _Updates) -> np.ndarray:
 
 
 # A new node an expansion would create: key, index code, support, values, automaton state,
-# memory, and its letter (computed on demand) and the letter if already known.
-_Candidate = tuple[_Key, int, np.ndarray, np.ndarray, int, Hashable, Callable[[], int],
-                   Callable[[], "int | None"]]
+# memory, and where its letter comes from (see _SuccessorLetters).
+_Candidate = tuple[_Key, int, np.ndarray, np.ndarray, int, Hashable, tuple[int, int]]
 _Plan = tuple[int, np.ndarray, list[int], np.ndarray]
 
 
@@ -793,9 +744,10 @@ def _plan_node(ctx: _Context, upd: dict[int, _Updates], letters_of: _SuccessorLe
                ) -> tuple[list[_Plan], list[_Candidate]]:
     """The choices of node ``i`` (batch row ``r``): per action its successor probabilities,
     targets (see :func:`_target`) and observations, and the new nodes it would create."""
-    store, product = ctx.store, ctx.product
-    A = product.model.n_actions
-    nxt = ctx.controller.next_memory if ctx.has_memory else None  # type: ignore[union-attr]
+    store = ctx.store
+    A = ctx.n_actions
+    nxt = ctx.next_memory
+    index = store.index
     cand: list[_Candidate] = []
     new_here: dict[_Key, int] = {}
     plan: list[_Plan] = []
@@ -803,48 +755,55 @@ def _plan_node(ctx: _Context, upd: dict[int, _Updates], letters_of: _SuccessorLe
         if a < A:
             u = upd[a]
             lo, hi = u.where[r]
+            ptr, cols, vals, keys = u.ptr_list, u.cols, u.vals, u.keys
             tg = []
             for j in range(lo, hi):
-                m2 = nxt(m, a, int(u.obs[j])) if nxt is not None else m
-                s0, s1 = u.ptr[j], u.ptr[j + 1]
-                tg.append(_target(store, cand, new_here, (qn, m2, u.keys[j]), u.cols[s0:s1],
-                                  u.vals[s0:s1], qn, m2, functools.partial(letters_of.get, a, j),
-                                  functools.partial(letters_of.known, a, j)))
+                key = (qn, m if nxt is None else nxt(m, a, u.obs_list[j]), keys[j])
+                bi, bv = cols[ptr[j]:ptr[j + 1]], vals[ptr[j]:ptr[j + 1]]
+                if qn >= 0 and key not in index and key not in new_here:  # a new node
+                    new_here[key] = len(cand)
+                    cand.append((key, -1, bi, bv, qn, key[1], (a, j)))
+                    tg.append(-len(cand))
+                else:
+                    tg.append(_target(store, letters_of, cand, new_here, key, bi, bv, qn,
+                                      (a, j)))
             plan.append((a, u.probs[lo:hi], tg, u.obs[lo:hi]))
         else:
-            t = int(ctx.qmap[product.epsilon_actions[a - A][1]])
+            t = int(ctx.qmap[ctx.product.epsilon_actions[a - A][1]])
             m2 = nxt(m, a, -1) if nxt is not None else m
             bi, bv = store.bidx[i], store.bval[i]
             key = (t, m2, _sparse_keys(np.array([0, bi.size]), bi, bv, store.tol)[0])
-            same = functools.partial(store.letter, i)  # the belief stays: so does its letter
-            plan.append((a, np.ones(1), [_target(store, cand, new_here, key, bi, bv, t, m2, same,
-                                                 same)], np.array([-1], dtype=np.int64)))
+            # The belief stays, so does its letter.
+            plan.append((a, np.ones(1), [_target(store, letters_of, cand, new_here, key, bi, bv,
+                                                 t, (-1, i))], np.array([-1], dtype=np.int64)))
     return plan, cand
 
 
-def _commit(ctx: _Context, pending: deque[int], i: int, plan: list[_Plan],
-            cand: list[_Candidate]) -> None:
+def _commit(ctx: _Context, pending: deque[int], letters_of: _SuccessorLetters, i: int,
+            plan: list[_Plan], cand: list[_Candidate]) -> None:
     """Create the new nodes of node ``i``'s expansion and record its choices and edges."""
     store = ctx.store
     d = store.depth[i] + 1
     created = []
-    for key, code, bi, bv, qq, mm, _, known in cand:
+    for key, code, bi, bv, qq, mm, src in cand:
         nid = store.add(key, code, bi, bv, qq, mm, d)
         if qq < 0:
             store.special[qq] = nid
         else:
             pending.append(nid)
-            letter = known()
-            if letter is not None:
-                store.letters[nid] = letter
+            if src[0] < 0 or letters_of.done:  # else no successor letter is known yet
+                letter = letters_of.known(src)
+                if letter is not None:
+                    store.letters[nid] = letter
         created.append(nid)
     ctx.done.append(i)
+    nodes, acts, dst, choice = ctx.choice_node, ctx.choice_act, ctx.e_dst, ctx.e_choice
     for a, probs, tg, obs in plan:
-        c = len(ctx.choice_node)
-        ctx.choice_node.append(i)
-        ctx.choice_act.append(a)
-        ctx.e_dst.extend([t if t >= 0 else created[-1 - t] for t in tg])
-        ctx.e_choice.extend([c] * len(tg))
+        c = len(nodes)
+        nodes.append(i)
+        acts.append(a)
+        dst.extend([t if t >= 0 else created[-1 - t] for t in tg])
+        choice.extend([c] * len(tg))
         ctx.e_prob.append(probs)
         ctx.e_obs.append(obs)
 
@@ -899,12 +858,12 @@ def _assemble(ctx: _Context, stopped: str | None, depth_seen: int, t0: float,
     )
 
 
-def _target(store: _Store, cand: list[_Candidate], new_here: dict[_Key, int], key: _Key,
-            bi: np.ndarray, bv: np.ndarray, q: int, mem: Hashable, own: Callable[[], int],
-            known: Callable[[], int | None]) -> int:
+def _target(store: _Store, letters_of: _SuccessorLetters, cand: list[_Candidate],
+            new_here: dict[_Key, int], key: _Key, bi: np.ndarray, bv: np.ndarray, q: int,
+            src: tuple[int, int]) -> int:
     """The node a successor goes to: an id ``>= 0``, or ``-(1 + k)`` for new candidate ``k``
-    (created only if the whole expansion fits the node budget). ``own`` gives the
-    successor's letter (for merge checks), ``known`` the letter if already computed."""
+    (created only if the whole expansion fits the node budget). ``src`` says where the
+    successor's letter comes from (for merge checks, see :class:`_SuccessorLetters`)."""
     if q < 0:  # SINK or ACCEPT: one node each, whatever the belief
         if q in store.special:
             return store.special[q]
@@ -912,23 +871,32 @@ def _target(store: _Store, cand: list[_Candidate], new_here: dict[_Key, int], ke
         if skey in new_here:
             return -1 - new_here[skey]
         new_here[skey] = len(cand)
-        cand.append((skey, -1, bi, bv, q, None, own, known))
+        cand.append((skey, -1, bi, bv, q, None, src))
         return -len(cand)
-    node = store.find(key, bv, own)
+    node = store.index.get(key, -1)
     if node >= 0:
-        return node
+        if store.tol == 0:
+            return node
+        node = store.find(key, node, bv, functools.partial(letters_of.get, src))
+        if node >= 0:
+            return node
     k = new_here.get(key, -1)
-    if k >= 0 and (store.tol == 0 or store.joins(cand[k][3], bv, cand[k][6], own)):
+    if k >= 0 and (store.tol == 0 or store.joins(
+            cand[k][3], bv, functools.partial(letters_of.get, cand[k][6]),
+            functools.partial(letters_of.get, src))):
         return -1 - k
     if k < 0:
         new_here[key] = len(cand)
     # A second belief with a taken key but not joined to it becomes a collision entry.
-    cand.append((key, node if k < 0 else -2, bi, bv, q, mem, own, known))
+    cand.append((key, node if k < 0 else -2, bi, bv, q, key[1], src))
     return -len(cand)
 
 
 class _Updates(NamedTuple):
-    """The Bayes successors of some beliefs under one action (:func:`_bayes_batch`)."""
+    """The Bayes successors of some beliefs under one action (:func:`_bayes_batch`): those of
+    :func:`toolkit.belief.sparse_successors`, with their merge keys, ``where[row] = (start,
+    end)`` per batch row, probabilities normalised per belief (as
+    :meth:`toolkit.product.Product.successors` gives them) and the ``lost`` rows."""
 
     ptr: np.ndarray
     cols: np.ndarray
@@ -938,160 +906,35 @@ class _Updates(NamedTuple):
     probs: np.ndarray
     obs: np.ndarray
     lost: frozenset[int]
+    ptr_list: list[int]  # ptr and obs as Python ints, for the per-successor loop
+    obs_list: list[int]
 
 
-# A part of an update: ptr, cols, vals, where, probabilities, observations.
-_Part = tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, tuple[int, int]], np.ndarray,
-              np.ndarray]
-
-
-def _bayes(B: Any, rows: list[int], T: Any, Z: np.ndarray, tol: float,
-           Zs: sp.csr_array | None = None) -> tuple[
+def _bayes(B: Any, rows: list[int], T: Any, Z: np.ndarray, tol: float) -> tuple[
         np.ndarray, np.ndarray, np.ndarray, list[bytes], dict[int, tuple[int, int]], np.ndarray,
         np.ndarray]:
-    """Bayes updates of the beliefs ``B[rows]`` (dense or csr; the support is the nonzero
-    pattern) under one action, all observations at once: ``(ptr, cols, vals, keys, where,
-    probs, obs)`` of :func:`_bayes_batch`."""
-    Bs = sp.csr_array(B)
+    """Bayes updates of the beliefs ``B[rows]`` (dense or csr; the support is the pattern)
+    under one action, all observations at once: ``(ptr, cols, vals, keys, where, probs,
+    obs)`` of :func:`_bayes_batch`."""
     dense = None if sp.issparse(B) else np.asarray(B, dtype=float)
-    mins = np.minimum.reduceat(Bs.data, Bs.indptr[:-1])
-    u = _bayes_batch(Bs, dense, mins, rows, _ActionData(T, Z, Zs), tol)
+    u = _bayes_batch(B if sp.issparse(B) else sp.csr_array(B), dense, rows, BayesAction(T, Z),
+                     tol)
     return u.ptr, u.cols, u.vals, u.keys, u.where, u.probs, u.obs
 
 
-def _bayes_batch(Bs: sp.csr_array, B: np.ndarray | None, mins: np.ndarray, rows: list[int],
-                 act: _ActionData, tol: float) -> _Updates:
-    """Bayes updates of the beliefs ``Bs[rows]`` under one action, all observations at once.
-
-    ``b^{a,o}(s') = b T[a](s') Z[a](s', o) / P(o | b, a)`` (paper, eq. "belief update").
-    ``Bs`` holds the beliefs with their structural support as pattern (explicit zeros where
-    the double underflowed); ``B`` is the same dense, for a dense model, or None; ``mins``
-    the smallest value of each row. Successor ``j`` (one per belief and observation of
-    positive probability, grouped by belief) has support ``cols[ptr[j]:ptr[j + 1]]`` and
-    values ``vals[...]``; also returned: the keys, ``where[row] = (start, end)`` of each
-    belief's successors, their probabilities ``P(o | b, a)`` (normalised per belief, as
-    :meth:`toolkit.product.Product.successors` does), observations, and the ``lost`` rows.
-
-    Rows whose values are all at least ``act.floor`` cannot underflow: their float support
-    is the structural one. When all rows are such, they take :func:`_bayes_fast`; otherwise
-    all take :func:`_bayes_slow`, which propagates the support through the supports of T
-    and Z, whatever the values. A row with an observation of positive probability whose float
-    probability is 0 has no successor computed and is ``lost``.
-    """
-    lost: set[int] = set()
-    if bool((mins[rows] >= act.floor).all()):
-        use_dense = B is not None and not sp.issparse(act.T)
-        part = _bayes_fast(B if use_dense else Bs, rows, act)
-    else:  # one pass for the batch: per-batch costs dominate narrow graphs
-        part = _bayes_slow(Bs, rows, act, lost)
-    ptr, cols, vals, where, probs, obs = part
-    return _Updates(ptr, cols, vals, _sparse_keys(ptr, cols, vals, tol), where, probs, obs,
-                    frozenset(lost))
-
-
-def _bayes_fast(B: Any, rows: list[int], act: _ActionData) -> _Part:
-    """The update of rows that cannot underflow, vectorised (sparse unless B and T are
-    dense); the float support of each successor is its structural support."""
-    T, Z, Zs = act.T, act.Z, act.Zs
-    if not sp.issparse(T) and not sp.issparse(B):
-        return _bayes_dense(B[rows], T, Z, rows)
-    # Predicted state distributions b T[a], sparse: beliefs are usually far from full support.
-    Br = B if len(rows) == B.shape[0] else B[rows]
-    if not sp.issparse(Br):
-        Br = sp.csr_array(Br)
-    pred = sp.csr_array(Br @ T)  # also when T is dense
-    pred.sort_indices()
-    joint = np.asarray(pred @ Z)  # (k, O): P(o | b, a)
-    rr, oo = np.nonzero(joint > 0)
-    p = joint[rr, oo]
-    n_obs = Z.shape[1]
-    # The products pred(r, s) * Z(s, o) for every pair of positive factors, in (r, s, o) order.
-    pr = np.repeat(np.arange(pred.shape[0]), np.diff(pred.indptr))
-    ps, pv = pred.indices, pred.data
-    cnt = np.diff(Zs.indptr)[ps]
-    zi = np.repeat(Zs.indptr[ps], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt,
-                                                                          cnt))
-    eo = Zs.indices[zi]
-    ev = np.repeat(pv, cnt) * Zs.data[zi]
-    es = np.repeat(ps, cnt)
-    er = np.repeat(pr, cnt)
-    pos = ev > 0  # explicit zeros of Z
-    eo, ev, es, er = eo[pos], ev[pos], es[pos], er[pos]
-    pair = np.searchsorted(rr * n_obs + oo, er * n_obs + eo)
-    # Group by (belief, observation); a stable sort keeps the states ascending in each group.
-    order = np.argsort(pair, kind="stable")
-    pair, cols, vals = pair[order], es[order], ev[order] / p[pair[order]]
-    ptr = np.searchsorted(pair, np.arange(rr.size + 1))
-    return (ptr, cols, vals) + _grouping(rows, rr, p, oo)
-
-
-def _grouping(rows: list[int], rr: np.ndarray, p: np.ndarray, oo: np.ndarray
-              ) -> tuple[dict[int, tuple[int, int]], np.ndarray, np.ndarray]:
-    """``where``, normalised probabilities and observations of successors ``(rr, oo)``."""
-    tot = np.bincount(rr, weights=p, minlength=len(rows))
-    starts = np.searchsorted(rr, np.arange(len(rows) + 1))
-    where = {r: (int(starts[k]), int(starts[k + 1])) for k, r in enumerate(rows)}
-    return where, p / tot[rr], oo.astype(np.int64)
-
-
-def _bayes_dense(B: np.ndarray, T: np.ndarray, Z: np.ndarray, rows: list[int]) -> _Part:
-    """:func:`_bayes_fast` for a dense model (small state spaces): the same numbers, dense."""
-    pred = B @ T
-    joint = pred @ Z
-    rr, oo = np.nonzero(joint > 0)
-    p = joint[rr, oo]
-    Bn = pred[rr] * Z[:, oo].T / p[:, None]
-    r2, cols = np.nonzero(Bn)
-    vals = Bn[r2, cols]
-    ptr = np.searchsorted(r2, np.arange(rr.size + 1))
-    return (ptr, cols, vals) + _grouping(rows, rr, p, oo)
-
-
-def _bayes_slow(Bs: sp.csr_array, rows: list[int], act: _ActionData, lost: set[int]) -> _Part:
-    """The update of rows that may underflow, vectorised, with the support propagated
-    structurally: successor ``(r, o)`` has support ``{s' : T(s, s') > 0 for some s in
-    supp(b_r), Z(s', o) > 0}`` whatever the values, and values below the smallest normal
-    double become 0 in it (renormalised). A row with an observation of positive probability
-    whose float probability is 0 goes into ``lost`` and gets no successors."""
-    Br = sp.csr_array(Bs[rows])
-    n, S = Br.shape
-    n_obs = act.Z.shape[1]
-    ones = sp.csr_array((np.ones(Br.nnz), Br.indices, Br.indptr), shape=Br.shape)
-    reach = sp.csr_array(ones @ act.Tpat)  # the structural pattern of b T
-    reach.sort_indices()
-    pf = sp.csr_array(Br @ act.Ts)  # its float values (a sub-pattern)
-    pf.sort_indices()
-    pr = np.repeat(np.arange(n), np.diff(reach.indptr))
-    ps = reach.indices.astype(np.int64)
-    pv = np.zeros(ps.size)
-    fr = np.repeat(np.arange(n), np.diff(pf.indptr))
-    pv[np.searchsorted(pr * S + ps, fr * S + pf.indices)] = pf.data
-    # Every structural pair (r, s) with every positive Z(s, o), in (r, s, o) order.
-    Zs = act.Zs
-    cnt = np.diff(Zs.indptr)[ps]
-    zi = np.repeat(Zs.indptr[ps], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt,
-                                                                          cnt))
-    pk = np.repeat(pr, cnt) * n_obs + Zs.indices[zi]
-    order = np.argsort(pk, kind="stable")  # by (r, o); states stay ascending
-    pk, es = pk[order], np.repeat(ps, cnt)[order]
-    ev = (np.repeat(pv, cnt) * Zs.data[zi])[order]
-    first = np.ones(pk.size, dtype=bool)
-    first[1:] = pk[1:] != pk[:-1]
-    keys = pk[first]
-    pair = np.cumsum(first) - 1  # pk is sorted: one pair per run
-    p = np.bincount(pair, weights=ev, minlength=keys.size)
-    rr, oo = keys // n_obs, keys % n_obs
-    dead = np.unique(rr[~(p > 0)])  # an observation the doubles cannot represent
-    lost.update(rows[int(k)] for k in dead)
-    ok = ~np.isin(rr, dead)
-    keep = ok[pair]
-    pair = (np.cumsum(ok) - 1)[pair[keep]]
-    es, ev, rr, oo, p = es[keep], ev[keep], rr[ok], oo[ok], p[ok]
-    vals = ev / p[pair]
-    vals[vals < _TINY] = 0.0
-    vals = vals / np.bincount(pair, weights=vals, minlength=p.size)[pair]
-    ptr = np.searchsorted(pair, np.arange(p.size + 1))
-    return (ptr, es, vals) + _grouping(rows, rr, p, oo)
+def _bayes_batch(Bs: Any, B: np.ndarray | None, rows: list[int], act: BayesAction,
+                 tol: float) -> _Updates:
+    """Bayes updates of the beliefs ``Bs[rows]`` under one action, all observations at once
+    (paper, eq. "belief update"): :func:`toolkit.belief.sparse_successors`, which tracks the
+    structural supports and flushes values below the double range (module docstring).
+    ``Bs`` holds the beliefs with their structural support as pattern (a csr array or its
+    ``(indptr, indices, data)``); ``B`` is the same dense, for a dense model, or None."""
+    u = sparse_successors(Bs, act, rows, dense=B)
+    starts = u.start.tolist()
+    where = {r: (starts[k], starts[k + 1]) for k, r in enumerate(rows)}
+    return _Updates(u.ptr, u.cols, u.vals, _sparse_keys(u.ptr, u.cols, u.vals, tol), where,
+                    u.normalised(), u.observations, frozenset(u.lost.tolist()),
+                    u.ptr.tolist(), u.observations.tolist())
 
 
 # -- public API -----------------------------------------------------------------------------------

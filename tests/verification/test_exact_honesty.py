@@ -406,38 +406,37 @@ def test_epsilon_parameter_says_who_chooses_the_jumps() -> None:
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_structural_update_agrees_with_the_vectorised_one(seed: int) -> None:
-    """:func:`_bayes_slow` (support propagated structurally) gives the same successors as
-    the vectorised update on beliefs whose values are far from underflow, and keeps a state
-    whose value is an explicit zero in the support of its successors."""
+    """The kernel's structural update (support propagated through the patterns of T and Z,
+    tiny values flushed) gives the same successors as its plain one on beliefs whose values
+    are far from underflow, and keeps a state whose value is an explicit zero in the support
+    of its successors."""
     import scipy.sparse as sp
 
     from tests.conftest import random_model
-    from verification.exact import _ActionData, _bayes_fast, _bayes_slow
+    from toolkit.belief import BayesAction, _csr, _sparse_successors, sparse_successors
 
     rng = np.random.default_rng(seed)
     model = random_model(rng, 7, 2, 3, zeros=0.5)
     B = rng.random((6, 7)) * (rng.random((6, 7)) < 0.6)
     B[:, 0] += 0.1
     B /= B.sum(axis=1, keepdims=True)
-    rows = list(range(6))
+    rows = np.arange(6)
     for a in range(model.n_actions):
-        act = _ActionData(model.T[a], model.Z[a])
-        lost: set[int] = set()
-        fast = _bayes_fast(sp.csr_array(B), rows, act)
-        slow = _bayes_slow(sp.csr_array(B), rows, act, lost)
-        assert not lost
-        assert slow[3] == fast[3]  # the same successors per row
-        for got, want in zip(slow[:3] + slow[4:], fast[:3] + fast[4:], strict=True):
+        act = BayesAction(model.T[a], model.Z[a])
+        fast = _sparse_successors(_csr(B, 7), act, rows, False)
+        slow = _sparse_successors(_csr(B, 7), act, rows, True)
+        assert not slow.lost.size
+        np.testing.assert_array_equal(slow.start, fast.start)  # the same successors per row
+        for got, want in zip(slow, fast, strict=True):
             np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
         # A structural entry with value 0: same values, the state stays in the support.
         Bz = sp.csr_array(B)
         Bz.data[Bz.indptr[0]] = 0.0  # row 0 keeps its first state with value 0
         Bz.data[Bz.indptr[0]:Bz.indptr[1]] /= Bz.data[Bz.indptr[0]:Bz.indptr[1]].sum()
-        ptr, cols, vals, where, _, _ = _bayes_slow(Bz, rows, act, lost)
+        u = sparse_successors(Bz, act)
         s0 = int(Bz.indices[Bz.indptr[0]])
         reach = set(np.flatnonzero(np.asarray(model.T_dense()[a])[s0] > 0).tolist())
-        lo, hi = where[0]
         seen = set()
-        for j in range(lo, hi):
-            seen |= set(cols[ptr[j]:ptr[j + 1]].tolist())
+        for j in range(u.start[0], u.start[1]):
+            seen |= set(u.cols[u.ptr[j]:u.ptr[j + 1]].tolist())
         assert reach & set(np.flatnonzero(np.asarray(model.Z[a]).sum(axis=1) > 0)) <= seen
