@@ -20,6 +20,7 @@ _EXPORTS = {
     "Simulator": "toolkit.simulate",
     "POMDPEnv": "toolkit.simulate",
     "rollout": "toolkit.simulate",
+    "HistoryRecorder": "toolkit.simulate",
     "IltlError": "toolkit.errors",
     "ModelError": "toolkit.errors",
     "ParseError": "toolkit.errors",

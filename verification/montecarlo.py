@@ -5,7 +5,8 @@ Each run draws a hidden state from ``p0`` and steps the TRUE model
 (:func:`toolkit.belief.update`, the paper's eq. "belief update") tracks from the observations;
 the LDBA reads the label of the belief being left (``docs/corrections.md``, section 2). All of
 this is vectorised over a batch of runs: hidden states ``(N,)``, beliefs ``(N, S)`` and
-automaton states.
+automaton states. The policy, the filter and the model step are the closed loop of
+:mod:`toolkit.simulate` (:class:`~toolkit.simulate.Runs`); this module adds the verdicts.
 
 Epsilon-moves. When the controller leaves them to the verifier (the ``"optimal"`` rule of
 :func:`toolkit.policy.as_controller`), every run of the LDBA on the belief word is followed at
@@ -62,17 +63,18 @@ import pickle
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
 
-from toolkit import belief as _belief
+from automata.ldba import reachable
+from toolkit.checks import check_int, check_rng
 from toolkit.model import POMDP
-from toolkit.policy import Controller, FiniteStateController, PolicyError, as_controller
+from toolkit.policy import Controller, FiniteStateController, PolicyError
 from toolkit.product import Product
-from toolkit.simulate import Simulator
+from toolkit.simulate import ClosedLoop, Runs, closed_loop
 from verification.result import VerificationResult
 from verification.stats import (
     MonteCarloError,
@@ -130,6 +132,7 @@ class AutomatonTables:
     accepting_sink: np.ndarray
     rejecting: np.ndarray
     rejecting_no_eps: np.ndarray
+    ldba: Any = dataclasses.field(repr=False)
     _constant: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = dataclasses.field(
         default_factory=dict, repr=False)
 
@@ -139,22 +142,20 @@ class AutomatonTables:
         Returns ``(good, good_no_eps, jumps)``, boolean arrays over the states: ``good[q]``
         when some run from ``q`` (epsilon-edges allowed, as in :meth:`LDBA.accepts`) accepts
         the word, ``good_no_eps[q]`` the same without epsilon-edges, and ``jumps[q]`` when an
-        epsilon-edge can still be taken on a run from ``q``. Cached per letter.
+        epsilon-edge can still be taken on a run from ``q``. From the LDBA's own analyses
+        (:meth:`~automata.ldba.LDBA.dead_states`), cached per letter.
         """
         hit = self._constant.get(int(letter))
         if hit is None:
-            n = self.n_states
-            x = np.array([int(letter)], dtype=np.int64)
-            nxt = [int(self.step_state(q, x)[0]) for q in range(n)]
-            lsucc = [[t] if t >= 0 else [] for t in nxt]
-            full = [sorted(set(lsucc[q]) | {int(t) for t in np.flatnonzero(self.epsilon[q])})
-                    for q in range(n)]
-            has_eps = [bool(self.epsilon[q].any()) for q in range(n)]
-            jumps = np.array([any(has_eps[r] for r in _reach(full, [q])) for q in range(n)],
+            x = int(letter)
+            n, ldba = self.n_states, self.ldba
+            word = ldba.successor_lists(letter=x)
+            jumpers = {q for q in range(n) if self.epsilon[q].any()}
+            jumps = np.array([not jumpers.isdisjoint(reachable(word, [q])) for q in range(n)],
                              dtype=bool)
-            hit = (~_rejecting(n, full, self.accepting), ~_rejecting(n, lsucc, self.accepting),
-                   jumps)
-            self._constant[int(letter)] = hit
+            hit = (~_mask(n, ldba.dead_states(letter=x)),
+                   ~_mask(n, ldba.dead_states(epsilon=False, letter=x)), jumps)
+            self._constant[x] = hit
         return hit
 
     def step_state(self, q: int, letters: np.ndarray) -> np.ndarray:
@@ -175,75 +176,24 @@ class AutomatonTables:
         return out
 
 
-def _reach(succ: Sequence[Sequence[int]], sources: Sequence[int]) -> set[int]:
-    seen = set(sources)
-    todo = list(sources)
-    while todo:
-        v = todo.pop()
-        for w in succ[v]:
-            if w not in seen:
-                seen.add(w)
-                todo.append(w)
-    return seen
-
-
-def _rejecting(n: int, succ: Sequence[Sequence[int]], accepting: np.ndarray) -> np.ndarray:
-    """States from which no cycle through an accepting state is reachable."""
-    from scipy.sparse import csr_array
-    from scipy.sparse.csgraph import connected_components
-
-    rows = [q for q in range(n) for _ in succ[q]]
-    cols = [t for q in range(n) for t in succ[q]]
-    g = csr_array((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    _, comp = connected_components(g, directed=True, connection="strong")
-    good: list[int] = []
-    for c in np.unique(comp):
-        members = np.flatnonzero(comp == c)
-        cyclic = members.size > 1 or int(members[0]) in succ[int(members[0])]
-        if cyclic and accepting[members].any():
-            good.extend(int(m) for m in members)
-    pred: list[list[int]] = [[] for _ in range(n)]
-    for q in range(n):
-        for t in succ[q]:
-            pred[t].append(q)
-    alive = _reach(pred, good)
-    return np.array([q not in alive for q in range(n)], dtype=bool)
+def _mask(n: int, states: Iterable[int]) -> np.ndarray:
+    out = np.zeros(n, dtype=bool)
+    out[sorted(states)] = True
+    return out
 
 
 def automaton_tables(ldba: Any) -> AutomatonTables:
-    """The :class:`AutomatonTables` of an :class:`~automata.ldba.LDBA`."""
+    """The :class:`AutomatonTables` of an :class:`~automata.ldba.LDBA`: its step table, epsilon
+    arrays and dead and universal states, all from the LDBA's cached analyses."""
     n = ldba.n_states
-    cubes = tuple(tuple(c) for c in ldba._cubes)
-    k = ldba.n_aps
-    table = None
-    if k <= 16 and n * (1 << k) <= 1 << 22:
-        letters = np.arange(1 << k, dtype=np.int64)
-        table = np.full((n, 1 << k), -1, dtype=np.int64)
-        for q in range(n):
-            for mask, value, target in cubes[q]:
-                table[q, (letters & mask) == value] = target
-    accepting = np.zeros(n, dtype=bool)
-    accepting[sorted(ldba.accepting)] = True
-    eps = np.zeros((n, n), dtype=bool)
-    for q, t in ldba.epsilon_edges:
-        eps[q, t] = True
-    letter_succ = [sorted({t for _, _, t in cubes[q]}) for q in range(n)]
-    full_succ = [sorted(set(letter_succ[q]) | set(ldba.epsilon[q])) for q in range(n)]
-    bdd = ldba.bdd
-    complete = [
-        functools.reduce(lambda a, b: a | b, (e.guard for e in ldba.edges[q]), bdd.false)
-        == bdd.true
-        for q in range(n)
-    ]
-    acc_sink = np.zeros(n, dtype=bool)
-    for q in range(n):
-        r = _reach(full_succ, [q])
-        acc_sink[q] = all(accepting[x] and complete[x] for x in r)
-    src = np.array([q for q, _ in ldba.epsilon_edges], dtype=np.int64)
-    tgt = np.array([t for _, t in ldba.epsilon_edges], dtype=np.int64)
+    src, tgt = ldba.epsilon_arrays
+    # Accepting sinks: every state reachable (letters and epsilon-edges) is accepting and
+    # complete, so every continuation accepts.
+    acc_sink = ldba.sccs.closed(ldba.accepting & ldba.complete_states)
     return AutomatonTables(
-        n, int(ldba.initial), cubes, table, accepting, eps, src, tgt, acc_sink,
-        _rejecting(n, full_succ, accepting), _rejecting(n, letter_succ, accepting),
+        n, int(ldba.initial), ldba.cubes, ldba.step_table(), _mask(n, ldba.accepting),
+        ldba.epsilon_matrix, src, tgt, _mask(n, acc_sink), _mask(n, ldba.dead_states()),
+        _mask(n, ldba.dead_states(epsilon=False)), ldba,
     )
 
 
@@ -265,13 +215,16 @@ class _Context:
 
     model: POMDP
     product: Product
-    controller: Controller
+    loop: ClosedLoop  # the policy, the simulator and the Bayes filter (toolkit.simulate)
     tables: AutomatonTables
-    simulator: Simulator
-    fsc: FiniteStateController | None
     never: bool  # epsilon rule "never" for a policy that does not choose epsilon-moves
     own_epsilon: bool  # the policy chooses its epsilon-moves itself (the rule is ignored)
     absorbing: np.ndarray  # (S,) bool: states that every action keeps with probability 1
+
+    @property
+    def controller(self) -> Any:
+        """The policy as the closed loop runs it (a :class:`toolkit.policy.Controller`)."""
+        return self.loop.controller
 
 
 def absorbing_states(model: POMDP) -> np.ndarray:
@@ -299,16 +252,14 @@ def absorbing_states(model: POMDP) -> np.ndarray:
 
 def _make_context(product: Product, policy: Any, epsilon: Any,
                   tables: AutomatonTables | None = None) -> _Context:
-    controller = as_controller(policy, product, epsilon=epsilon)
     own_eps = isinstance(policy, Controller) or (
         hasattr(policy, "act") and not isinstance(policy, FiniteStateController)
     )
-    fsc = None
-    if isinstance(policy, FiniteStateController) and epsilon in ("optimal", "never"):
-        fsc = policy  # vectorised below: its actions and memory are plain tables
+    tab = tables or automaton_tables(product.ldba)
+    # A finite-state controller that plays model actions only runs from its tables, vectorised.
+    loop = closed_loop(product, policy, epsilon=epsilon, automaton_step=tab.step)
     return _Context(
-        product.model, product, controller, tables or automaton_tables(product.ldba),
-        Simulator(product.model), fsc, epsilon == "never" and not own_eps, own_eps,
+        product.model, product, loop, tab, epsilon == "never" and not own_eps, own_eps,
         np.isin(np.arange(product.model.n_states), absorbing_states(product.model)),
     )
 
@@ -324,7 +275,7 @@ def _epsilon_name(ctx: _Context, epsilon: Any) -> str:
     return epsilon if isinstance(epsilon, str) else "user rule"
 
 
-def _absorbed(ctx: _Context, runs: _Runs) -> np.ndarray:
+def _absorbed(ctx: _Context, runs: Runs) -> np.ndarray:
     """Which active runs sit at an absorbing belief: the hidden state is absorbing (see
     :func:`absorbing_states`) and the belief is exactly the point mass on it."""
     out = np.zeros(runs.idx.size, dtype=bool)
@@ -337,90 +288,6 @@ def _absorbed(ctx: _Context, runs: _Runs) -> np.ndarray:
     point = (Bc[np.arange(rows.size), runs.s[rows]] == 1.0) & (np.count_nonzero(Bc, axis=1) == 1)
     out[rows[point]] = True
     return out
-
-
-def _check_actions(a: Any, n: int, limit: int) -> np.ndarray:
-    """The policy's actions as an int array of ``n`` indices in ``0..limit-1``, or a clear error."""
-    arr = np.asarray(a)
-    if arr.shape != (n,):
-        raise PolicyError(f"the policy's batch form returned shape {arr.shape} for {n} beliefs; "
-                          f"one action index per belief is needed")
-    if not np.issubdtype(arr.dtype, np.integer):
-        if not np.issubdtype(arr.dtype, np.floating) or not np.all(np.mod(arr, 1) == 0):
-            raise PolicyError(f"the policy returned {arr.dtype} values, not action indices")
-    out = arr.astype(np.int64)
-    bad = (out < 0) | (out >= limit)
-    if bad.any():
-        raise PolicyError(f"the policy chose action {int(out[bad][0])}, but only actions "
-                          f"0..{limit - 1} exist here: a policy for another model?")
-    return out
-
-
-class _Runs:
-    """The active (undecided) runs of a chunk, and how to ask the policy for their actions."""
-
-    def __init__(self, ctx: _Context, n: int, rng: np.random.Generator) -> None:
-        self.ctx = ctx
-        model = ctx.model
-        self.idx = np.arange(n)
-        self.s = ctx.simulator.initial_states(n, rng)
-        self.B = np.tile(model.p0, (n, 1))
-        c = ctx.controller
-        if ctx.fsc is not None:
-            self.mem: Any = np.full(n, ctx.fsc.initial, dtype=np.int64)
-        elif c.has_memory:
-            self.mem = [c.memory0] * n
-        else:
-            self.mem = None
-
-    def keep(self, keep: np.ndarray) -> None:
-        self.idx = self.idx[keep]
-        self.s = self.s[keep]
-        self.B = self.B[keep]
-        if isinstance(self.mem, np.ndarray):
-            self.mem = self.mem[keep]
-        elif self.mem is not None:
-            self.mem = [m for m, k in zip(self.mem, keep, strict=True) if k]
-
-    def actions(self, q: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
-        """Product actions of the runs ``rows`` (all when None) at automaton states ``q``."""
-        ctx = self.ctx
-        c = ctx.controller
-        B = self.B if rows is None else self.B[rows]
-        limit = ctx.model.n_actions if c.epsilon_by_verifier else ctx.product.n_actions
-        if ctx.fsc is not None:
-            mem = self.mem if rows is None else self.mem[rows]
-            return np.asarray(ctx.fsc.actions, dtype=np.int64)[mem]
-        if c.vectorised:
-            return _check_actions(c.act_batch(B, q), B.shape[0], limit)
-        sel = range(len(self.idx)) if rows is None else rows
-        mem = self.mem
-        out = [c.act(self.B[i], int(qi), None if mem is None else mem[i])
-               for i, qi in zip(sel, q, strict=True)]
-        return _check_actions(np.array(out, dtype=np.int64), B.shape[0], limit)
-
-    def epsilon_memory(self, rows: np.ndarray, acts: np.ndarray) -> None:
-        if isinstance(self.mem, list):
-            c = self.ctx.controller
-            for i, a in zip(rows, acts, strict=True):
-                self.mem[i] = c.next_memory(self.mem[i], int(a), -1)
-
-    def advance(self, a: np.ndarray, rng: np.random.Generator) -> None:
-        """One step of the true model and of the Bayes filter (eq. "belief update")."""
-        ctx = self.ctx
-        step = ctx.simulator.step(self.s, a, rng)
-        self.s = step.state
-        obs = step.observation
-        B = self.B
-        for act in np.unique(a):
-            sel = a == act
-            B[sel] = _belief.update(ctx.model, B[sel], int(act), obs[sel])
-        if ctx.fsc is not None:
-            self.mem = np.asarray(ctx.fsc.transitions, dtype=np.int64)[self.mem, obs]
-        elif isinstance(self.mem, list):
-            c = ctx.controller
-            self.mem = [c.next_memory(m, int(x), int(o))
-                        for m, x, o in zip(self.mem, a, obs, strict=True)]
 
 
 def _set_step(tab: AutomatonTables, M: np.ndarray, letters: np.ndarray,
@@ -452,11 +319,68 @@ def simulate_chunk(ctx: _Context, n: int, rng: np.random.Generator, horizon: int
     return ChunkResult(out, steps, time.perf_counter() - t0)
 
 
+_EXACTLY = (ACCEPTED_EXACTLY, REJECTED_EXACTLY)
+_ABSORBED = (ACCEPTED_ABSORBED, REJECTED_ABSORBED)
+
+
+def _decide(outcome: np.ndarray, runs: Runs, yes: np.ndarray, no: np.ndarray,
+            codes: tuple[int, int]) -> np.ndarray | None:
+    """Record the active runs decided ``yes`` (accepted, ``codes[0]``) or ``no`` (rejected,
+    ``codes[1]``; ``yes`` wins) and drop them: the mask of the runs kept, None if none left."""
+    dec = yes | no
+    if not dec.any():
+        return None
+    outcome[runs.idx[yes]] = codes[0]
+    outcome[runs.idx[no & ~yes]] = codes[1]
+    keep = ~dec
+    runs.keep(keep)
+    return keep
+
+
+def _absorbed_sets(ctx: _Context, runs: Runs, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The runs at an absorbing belief whose state set ``S`` accepts the constant belief word
+    (some run of the LDBA does), and those whose set does not."""
+    ab = _absorbed(ctx, runs)
+    if not ab.any():
+        return ab, ab
+    rows = np.flatnonzero(ab)
+    lt = ctx.product.letters(runs.B[rows])
+    ok = np.zeros(rows.size, dtype=bool)
+    for x in np.unique(lt):
+        sel = lt == x
+        ok[sel] = (S[rows[sel]] & ctx.tables.constant_word(int(x))[0]).any(axis=1)
+    yes = np.zeros_like(ab)
+    yes[rows[ok]] = True
+    return yes, ab & ~yes
+
+
+def _absorbed_one(ctx: _Context, runs: Runs) -> tuple[np.ndarray, np.ndarray]:
+    """The runs at an absorbing belief that the constant belief word decides from their one
+    tracked LDBA state (``q >= 0``: the sink was decided before), accepted and rejected."""
+    ab = _absorbed(ctx, runs)
+    if not ab.any():
+        return ab, ab
+    assert runs.q is not None
+    yes = np.zeros_like(ab)
+    no = np.zeros_like(ab)
+    rows = np.flatnonzero(ab)
+    lt = ctx.product.letters(runs.B[rows])
+    for x in np.unique(lt):
+        sel = rows[lt == x]
+        good, good_no_eps, jumps = ctx.tables.constant_word(int(x))
+        qq = runs.q[sel]
+        if ctx.never:  # no jumps: one deterministic run of the automaton
+            yes[sel], no[sel] = good_no_eps[qq], ~good_no_eps[qq]
+        else:  # the policy's jumps are still open where jumps[q]: undecided there
+            yes[sel], no[sel] = good[qq] & ~jumps[qq], ~good[qq]
+    return yes, no
+
+
 def _chunk_all_runs(ctx: _Context, n: int, rng: np.random.Generator, horizon: int,
                     window: int) -> tuple[np.ndarray, int]:
     """Follow every run of the LDBA at once (epsilon-moves resolved by the verifier)."""
     tab = ctx.tables
-    runs = _Runs(ctx, n, rng)
+    runs = ctx.loop.start(n, rng, track=False)
     outcome = np.full(n, -1, dtype=np.int8)
     S = np.zeros((n, tab.n_states), dtype=bool)
     S[:, tab.initial] = True
@@ -473,31 +397,14 @@ def _chunk_all_runs(ctx: _Context, n: int, rng: np.random.Generator, horizon: in
         if t == w0:
             W = S.copy()
             V = W & tab.accepting
-        dec = acc | rej
-        if dec.any():
-            outcome[runs.idx[acc]] = ACCEPTED_EXACTLY
-            outcome[runs.idx[rej & ~acc]] = REJECTED_EXACTLY
-            keep = ~dec
-            runs.keep(keep)
-            S, C = S[keep], C[keep]
-            if W is not None and V is not None:
-                W, V = W[keep], V[keep]
-        ab = _absorbed(ctx, runs)
-        if ab.any():
-            # The belief word is constant from here: some run of the LDBA accepts it or none.
-            rows = np.flatnonzero(ab)
-            lt = ctx.product.letters(runs.B[rows])
-            ok = np.zeros(rows.size, dtype=bool)
-            for x in np.unique(lt):
-                sel = lt == x
-                ok[sel] = (S[rows[sel]] & tab.constant_word(int(x))[0]).any(axis=1)
-            outcome[runs.idx[rows[ok]]] = ACCEPTED_ABSORBED
-            outcome[runs.idx[rows[~ok]]] = REJECTED_ABSORBED
-            keep = ~ab
-            runs.keep(keep)
-            S, C = S[keep], C[keep]
-            if W is not None and V is not None:
-                W, V = W[keep], V[keep]
+        for verdict in range(2):
+            # exact decisions first; then the absorbing beliefs, whose word is constant
+            yes, no = (acc, rej) if verdict == 0 else _absorbed_sets(ctx, runs, S)
+            keep = _decide(outcome, runs, yes, no, _ABSORBED if verdict else _EXACTLY)
+            if keep is not None:
+                S, C = S[keep], C[keep]
+                if W is not None and V is not None:
+                    W, V = W[keep], V[keep]
         if t == horizon or runs.idx.size == 0:
             break
         letters = ctx.product.letters(runs.B)
@@ -519,79 +426,36 @@ def _chunk_all_runs(ctx: _Context, n: int, rng: np.random.Generator, horizon: in
 
 def _chunk_one_run(ctx: _Context, n: int, rng: np.random.Generator, horizon: int,
                    window: int) -> tuple[np.ndarray, int]:
-    """Track one automaton state per run; the policy takes its own epsilon-actions."""
+    """Track one automaton state per run; the policy takes its own epsilon-actions (the
+    closed loop's :meth:`~toolkit.simulate.Runs.step`)."""
     tab = ctx.tables
-    A = ctx.model.n_actions
     rejecting = tab.rejecting_no_eps if ctx.never else tab.rejecting
     # Index -1 (the sink) is the last entry of each mask.
     acc_sink = np.append(tab.accepting_sink, False)
     rej = np.append(rejecting, True)
     accepting = np.append(tab.accepting, False)
-    runs = _Runs(ctx, n, rng)
+    runs = ctx.loop.start(n, rng)
+    assert runs.q is not None
     outcome = np.full(n, -1, dtype=np.int8)
-    q = np.full(n, tab.initial, dtype=np.int64)
     visited = np.zeros(n, dtype=bool)
     w0 = horizon - window + 1
     steps = 0
     for t in range(horizon + 1):
-        acc, dead = acc_sink[q], rej[q]
+        q = runs.q
         if t >= w0:
             visited |= accepting[q]
-        dec = acc | dead
-        if dec.any():
-            outcome[runs.idx[acc]] = ACCEPTED_EXACTLY
-            outcome[runs.idx[dead & ~acc]] = REJECTED_EXACTLY
-            keep = ~dec
-            runs.keep(keep)
-            q, visited = q[keep], visited[keep]
-        ab = _absorbed(ctx, runs)
-        if ab.any():
-            # The belief word is constant from here (q >= 0: the sink was decided above).
-            rows = np.flatnonzero(ab)
-            lt = ctx.product.letters(runs.B[rows])
-            yes = np.zeros(rows.size, dtype=bool)
-            no = np.zeros(rows.size, dtype=bool)
-            for x in np.unique(lt):
-                sel = np.flatnonzero(lt == x)
-                good, good_no_eps, jumps = tab.constant_word(int(x))
-                qq = q[rows[sel]]
-                if ctx.never:  # no jumps: one deterministic run of the automaton
-                    yes[sel] = good_no_eps[qq]
-                    no[sel] = ~good_no_eps[qq]
-                else:  # the policy's jumps are still open where jumps[q]: undecided there
-                    yes[sel] = good[qq] & ~jumps[qq]
-                    no[sel] = ~good[qq]
-            outcome[runs.idx[rows[yes]]] = ACCEPTED_ABSORBED
-            outcome[runs.idx[rows[no]]] = REJECTED_ABSORBED
-            keep = np.ones(runs.idx.size, dtype=bool)
-            keep[rows[yes | no]] = False
-            if not keep.all():
-                runs.keep(keep)
-                q, visited = q[keep], visited[keep]
+        keep = _decide(outcome, runs, acc_sink[q], rej[q], _EXACTLY)
+        if keep is not None:
+            visited = visited[keep]
+        keep = _decide(outcome, runs, *_absorbed_one(ctx, runs), _ABSORBED)
+        if keep is not None:
+            visited = visited[keep]
         if t == horizon or runs.idx.size == 0:
             break
-        a = runs.actions(q)
-        for _ in range(tab.n_states + 1):
-            e = np.flatnonzero(a >= A)
-            if e.size == 0:
-                break
-            k = a[e] - A
-            wrong = tab.eps_source[k] != q[e]
-            if wrong.any():
-                i = int(np.flatnonzero(wrong)[0])
-                raise PolicyError(f"the policy chose epsilon-action {int(a[e][i])} at LDBA state "
-                                  f"{int(q[e][i])}, where it is not enabled")
-            runs.epsilon_memory(e, a[e])
-            q[e] = tab.eps_target[k]
-            a[e] = runs.actions(q[e], e)
-        else:
-            raise PolicyError("the policy keeps choosing epsilon-moves without a model action")
-        letters = ctx.product.letters(runs.B)
-        q = tab.step(q, letters)
-        runs.advance(a, rng)
+        runs.step(rng)
         steps += runs.idx.size
     if runs.idx.size:
-        ok = visited & ~rej[q]
+        ok = visited & ~rej[runs.q]
         outcome[runs.idx] = np.where(ok, ACCEPTED_BY_HORIZON, REJECTED_BY_HORIZON)
     return outcome, steps
 
@@ -724,23 +588,18 @@ def _progress_reporter(progress: Any, total: int, what: str) -> Callable[[int], 
 
 
 def _int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise MonteCarloError(f"{name} = {value!r}: must be a whole number")
-    if value < minimum:
-        raise MonteCarloError(f"{name} = {value!r}: must be at least {minimum}")
-    return int(value)
+    """:func:`toolkit.checks.check_int`, raising :class:`MonteCarloError`."""
+    return check_int(name, value, minimum, MonteCarloError)
 
 
 def _common(product: Any, rng: Any, horizon: Any, window: Any, workers: Any, batch: Any,
             default_batch: int) -> tuple[int, int, int, int]:
+    """The checked product and rng, and ``(horizon, window, workers, batch)``."""
     if not isinstance(product, Product):
         raise MonteCarloError(
             f"expected a Product (toolkit.product.product(model, ldba)), got "
             f"{type(product).__name__}")
-    if not isinstance(rng, np.random.Generator):
-        raise MonteCarloError(
-            f"rng must be a numpy Generator (np.random.default_rng(seed)), got "
-            f"{type(rng).__name__}")
+    check_rng(rng, MonteCarloError)
     h = _int("horizon", horizon, 1)
     w = max(1, h // 2) if window is None else _int("window", window, 1)
     if w > h:
@@ -862,32 +721,13 @@ def verify_montecarlo(
     interval_fn = functools.partial(_interval_checked, method)
     interval_fn(0, 1, c)  # validates the method name early
     h, w, nw, b = _common(product, rng, horizon, window, workers, batch, 4096)
-    if runs is None:
-        n = okamoto_sample_size(precision, c)
-        runs_from = "okamoto"
-    else:
-        n = _int("runs", runs, 1)
-        okamoto_sample_size(precision, c)  # validates precision too
-        runs_from = "given"
+    n, runs_from = _run_count(runs, precision, c)
     ctx = _make_context(product, policy, epsilon)
     sizes = [min(b, n - i) for i in range(0, n, b)]
     rngs = _spawn(rng, len(sizes))
     runner = _Runner(product, policy, epsilon, ctx, executor, nw, h, w)
-    update = _progress_reporter(progress, n, "Monte Carlo")
-    parts: list[np.ndarray] = []
-    steps = 0
-    sim_seconds = 0.0
-    done = 0
-    try:
-        for res in runner.run(sizes, rngs):
-            parts.append(res.outcome)
-            steps += res.belief_steps
-            sim_seconds += res.seconds
-            done += res.outcome.size
-            update(done)
-    finally:
-        runner.close()
-    outcome = np.concatenate(parts)
+    outcome, steps, sim_seconds = _run_chunks(runner, sizes, rngs,
+                                              _progress_reporter(progress, n, "Monte Carlo"))
     k = int(np.count_nonzero(outcome & 1))
     est_lo, est_hi = interval_fn(k, n, c)
     d: dict[str, Any] = _counts(outcome)
@@ -905,10 +745,7 @@ def verify_montecarlo(
     params: dict[str, Any] = {
         "horizon": h, "window": w, "precision": float(precision), "runs_from": runs_from,
         "interval": method, "sound_interval": "clopper-pearson",
-        "epsilon": _epsilon_name(ctx, epsilon), **_seed_info(rng),
-        "workers": nw if executor is None else None,
-        "executor": None if runner.executor is None else type(runner.executor).__name__,
-        "batch": b,
+        **_run_parameters(ctx, epsilon, rng, nw, executor, runner), "batch": b,
     }
     return VerificationResult(
         method="montecarlo", value=k / n, lower=lo, upper=hi, confidence=c,
@@ -921,6 +758,45 @@ def verify_montecarlo(
 def _interval_checked(method: str, k: int, n: int, confidence: float) -> tuple[float, float]:
     lo, hi = _interval(method, k, n, confidence)
     return float(lo), float(hi)
+
+
+def _run_count(runs: Any, precision: float, confidence: float) -> tuple[int, str]:
+    """How many runs, and whence: ``runs`` itself, or Okamoto's number for ``precision`` (which
+    is validated in both cases)."""
+    n = okamoto_sample_size(precision, confidence)
+    if runs is None:
+        return n, "okamoto"
+    return _int("runs", runs, 1), "given"
+
+
+def _run_chunks(runner: _Runner, sizes: Sequence[int], rngs: Sequence[np.random.Generator],
+                update: Callable[[int], None]) -> tuple[np.ndarray, int, float]:
+    """Run every chunk: the outcome codes in run order, the belief steps and the seconds
+    simulated (summed over chunks); ``update(done)`` after each chunk."""
+    parts: list[np.ndarray] = []
+    steps = 0
+    sim_seconds = 0.0
+    done = 0
+    try:
+        for res in runner.run(sizes, rngs):
+            parts.append(res.outcome)
+            steps += res.belief_steps
+            sim_seconds += res.seconds
+            done += res.outcome.size
+            update(done)
+    finally:
+        runner.close()
+    return np.concatenate(parts), steps, sim_seconds
+
+
+def _run_parameters(ctx: _Context, epsilon: Any, rng: np.random.Generator, workers: int,
+                    executor: Any, runner: _Runner) -> dict[str, Any]:
+    """The ``parameters`` both verifiers report on how the runs were made."""
+    return {
+        "epsilon": _epsilon_name(ctx, epsilon), **_seed_info(rng),
+        "workers": workers if executor is None else None,
+        "executor": None if runner.executor is None else type(runner.executor).__name__,
+    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -981,22 +857,11 @@ class SPRTResult:
 
 
 def sprt(
-    product: Product,
-    policy: Any,
-    threshold: float,
-    *,
-    rng: np.random.Generator,
-    indifference: float = 0.01,
-    alpha: float = 0.01,
-    beta: float = 0.01,
-    epsilon: Any = "optimal",
-    max_runs: int = 100_000,
-    horizon: int = 100,
-    window: int | None = None,
-    executor: Any = None,
-    workers: int = 1,
-    batch: int | None = None,
-    progress: Any = None,
+    product: Product, policy: Any, threshold: float, *, rng: np.random.Generator,
+    indifference: float = 0.01, alpha: float = 0.01, beta: float = 0.01,
+    epsilon: Any = "optimal", max_runs: int = 100_000, horizon: int = 100,
+    window: int | None = None, executor: Any = None, workers: int = 1,
+    batch: int | None = None, progress: Any = None,
 ) -> SPRTResult:
     """Wald's sequential test of "is ``P >= threshold``?" with an indifference region.
 
@@ -1015,35 +880,13 @@ def sprt(
     ctx = _make_context(product, policy, epsilon)
     runner = _Runner(product, policy, epsilon, ctx, executor, nw, h, w)
     wave = nw if executor is None else max(nw, 2)
-    update = _progress_reporter(progress, cap, "SPRT")
-    used: list[np.ndarray] = []
-    succ = fail = 0
-    decision = "continue"
-    submitted = steps = chunks = 0
-    try:
-        while decision == "continue" and submitted < cap:
-            sizes: list[int] = []
-            while len(sizes) < wave and submitted < cap:
-                sizes.append(min(b, cap - submitted))
-                submitted += sizes[-1]
-            for res in runner.run(sizes, _spawn(rng, len(sizes))):
-                if decision != "continue":
-                    continue  # simulated in the same wave, after the decision: discarded
-                chunks += 1
-                acc = (res.outcome & 1).astype(bool)
-                decision, k = sprt_first_decision(acc, p_lo, p_hi, alpha, beta, succ, fail)
-                part = res.outcome[:k]
-                used.append(part)
-                steps += res.belief_steps
-                s = int(np.count_nonzero(part & 1))
-                succ += s
-                fail += part.size - s
-                update(succ + fail)
-    finally:
-        runner.close()
+    tally = _SPRTTally(p_lo, p_hi, float(alpha), float(beta))
+    _sprt_waves(tally, runner, rng, cap, b, wave, _progress_reporter(progress, cap, "SPRT"))
     from verification.stats import sprt_llr
 
-    outcome = np.concatenate(used) if used else np.zeros(0, dtype=np.int8)
+    decision, succ, fail, steps, chunks = (tally.decision, tally.succ, tally.fail, tally.steps,
+                                           tally.chunks)
+    outcome = np.concatenate(tally.used) if tally.used else np.zeros(0, dtype=np.int8)
     d: dict[str, Any] = _counts(outcome)
     n = succ + fail
     notes: list[str] = []
@@ -1065,9 +908,57 @@ def sprt(
         successes=succ, llr=float(sprt_llr(succ, fail, p_lo, p_hi)),
         seconds=time.perf_counter() - start,
         parameters={"horizon": h, "window": w, "max_runs": cap, "batch": b,
-                    "epsilon": _epsilon_name(ctx, epsilon),
-                    **_seed_info(rng), "workers": nw if executor is None else None,
-                    "executor": None if runner.executor is None else
-                    type(runner.executor).__name__},
+                    **_run_parameters(ctx, epsilon, rng, nw, executor, runner)},
         details=d, notes=tuple(notes),
     )
+
+
+@dataclasses.dataclass
+class _SPRTTally:
+    """What an SPRT has used so far: the runs' outcome codes up to its decision, their
+    successes and failures, belief steps and chunks; ``decision`` is ``"continue"`` until the
+    log-likelihood ratio leaves Wald's band."""
+
+    p_lo: float
+    p_hi: float
+    alpha: float
+    beta: float
+    decision: str = "continue"
+    succ: int = 0
+    fail: int = 0
+    steps: int = 0
+    chunks: int = 0
+    used: list[np.ndarray] = dataclasses.field(default_factory=list)
+
+    def add(self, res: ChunkResult) -> None:
+        """Take a chunk's runs in order, up to the run that decides the test."""
+        self.chunks += 1
+        acc = (res.outcome & 1).astype(bool)
+        self.decision, k = sprt_first_decision(acc, self.p_lo, self.p_hi, self.alpha,
+                                               self.beta, self.succ, self.fail)
+        part = res.outcome[:k]
+        self.used.append(part)
+        self.steps += res.belief_steps
+        s = int(np.count_nonzero(part & 1))
+        self.succ += s
+        self.fail += part.size - s
+
+
+def _sprt_waves(tally: _SPRTTally, runner: _Runner, rng: np.random.Generator, cap: int,
+                batch: int, wave: int, update: Callable[[int], None]) -> None:
+    """Simulate waves of ``wave`` chunks (``batch`` runs each, ``cap`` runs at most) until
+    ``tally`` decides; chunks of the deciding wave after the decision are discarded."""
+    submitted = 0
+    try:
+        while tally.decision == "continue" and submitted < cap:
+            sizes: list[int] = []
+            while len(sizes) < wave and submitted < cap:
+                sizes.append(min(batch, cap - submitted))
+                submitted += sizes[-1]
+            for res in runner.run(sizes, _spawn(rng, len(sizes))):
+                if tally.decision != "continue":
+                    continue  # simulated in the same wave, after the decision: discarded
+                tally.add(res)
+                update(tally.succ + tally.fail)
+    finally:
+        runner.close()

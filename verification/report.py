@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from toolkit.checks import check_int, check_rng
 from toolkit.errors import IltlError
 from toolkit.evaluate import RewardEstimate, discounted_return
 from toolkit.product import Product
@@ -103,19 +104,10 @@ class PolicyReport:
         return "\n".join(self.lines())
 
 
-def verify_policy(
-    product: Product,
-    policy: Any,
-    *,
-    rng: np.random.Generator,
-    max_seconds: float = 30.0,
-    max_nodes: int = 200_000,
-    runs: int = 1000,
-    horizon: int = 200,
-    reward_runs: int = 500,
-    learned: Any = None,
-    epsilon: Any = "optimal",
-) -> PolicyReport:
+def verify_policy(product: Product, policy: Any, *, rng: np.random.Generator,
+                  max_seconds: float = 30.0, max_nodes: int = 200_000, runs: int = 1000,
+                  horizon: int = 200, reward_runs: int = 500, learned: Any = None,
+                  epsilon: Any = "optimal") -> PolicyReport:
     """Verify ``policy`` on ``product``: exact bounds within ``max_seconds`` (about 70% of it)
     and ``max_nodes``, then ``runs`` Monte Carlo runs of ``horizon`` steps and a discounted
     reward estimate from ``reward_runs`` runs (``runs = 0`` skips both). ``learned``, a
@@ -124,10 +116,10 @@ def verify_policy(
     from verification.exact import verify_exact
     from verification.montecarlo import verify_montecarlo
 
-    if not isinstance(rng, np.random.Generator):
-        raise IltlError("verify_policy needs rng = numpy.random.Generator")
-    if max_seconds <= 0 or runs < 0:
-        raise IltlError(f"max_seconds must be positive and runs >= 0, got {max_seconds}, {runs}")
+    check_rng(rng)
+    check_int("runs", runs, 0)
+    if not max_seconds > 0:
+        raise IltlError(f"max_seconds = {max_seconds!r}: must be positive")
     t0 = time.perf_counter()
     exact = verify_exact(product, policy, epsilon=epsilon, max_nodes=max_nodes,
                          max_seconds=0.7 * max_seconds, compare_max=False)

@@ -406,23 +406,16 @@ def test_a_formula_naming_unknown_states_is_refused() -> None:
         product(_grid(), translate("F (P(lava) > 0.5)"))
 
 
+_BAD_SETTINGS: list[dict[str, Any]] = [
+    {"runs": -5}, {"runs": 0}, {"runs": 2.5}, {"horizon": -1}, {"window": 0}, {"workers": 0},
+    {"batch": -3}, {"precision": -0.01}, {"confidence": 1.5}, {"interval": "normal"},
+    {"rng": 42}, {"executor": object()},
+]
+
+
 @pytest.mark.parametrize(
     ("kw", "field"),
-    [
-        ({"runs": -5}, "runs"),
-        ({"runs": 0}, "runs"),
-        ({"runs": 2.5}, "runs"),
-        ({"horizon": -1}, "horizon"),
-        ({"horizon": 10, "window": 11}, "window"),
-        ({"window": 0}, "window"),
-        ({"workers": 0}, "workers"),
-        ({"batch": -3}, "batch"),
-        ({"precision": -0.01}, "precision"),
-        ({"confidence": 1.5}, "confidence"),
-        ({"interval": "normal"}, "interval"),
-        ({"rng": 42}, "rng"),
-        ({"executor": object()}, "executor"),
-    ],
+    [(kw, next(iter(kw))) for kw in _BAD_SETTINGS] + [({"horizon": 10, "window": 11}, "window")],
 )
 def test_bad_settings_raise_one_clear_line(kw, field: str) -> None:
     model = _grid()

@@ -33,22 +33,14 @@ def counts(draw: st.DrawFn) -> tuple[int, int]:
     return draw(st.integers(0, n)), n
 
 
+@pytest.mark.parametrize(("fn", "method"), [(clopper_pearson, "exact"), (wilson, "wilson")])
 @settings(max_examples=150, deadline=None)
-@given(counts(), CONF)
-def test_clopper_pearson_matches_scipy(kn: tuple[int, int], c: float) -> None:
+@given(kn=counts(), c=CONF)
+def test_intervals_match_scipy(fn, method: str, kn: tuple[int, int], c: float) -> None:
+    """Clopper--Pearson is scipy's "exact" interval, Wilson its "wilson" one."""
     k, n = kn
-    ref = sst.binomtest(k, n).proportion_ci(confidence_level=c, method="exact")
-    lo, hi = clopper_pearson(k, n, c)
-    assert lo == pytest.approx(ref.low, abs=1e-10) and hi == pytest.approx(ref.high, abs=1e-10)
-    assert lo <= k / n <= hi
-
-
-@settings(max_examples=150, deadline=None)
-@given(counts(), CONF)
-def test_wilson_matches_scipy(kn: tuple[int, int], c: float) -> None:
-    k, n = kn
-    ref = sst.binomtest(k, n).proportion_ci(confidence_level=c, method="wilson")
-    lo, hi = wilson(k, n, c)
+    ref = sst.binomtest(k, n).proportion_ci(confidence_level=c, method=method)
+    lo, hi = fn(k, n, c)
     assert lo == pytest.approx(ref.low, abs=1e-10) and hi == pytest.approx(ref.high, abs=1e-10)
     assert lo <= k / n <= hi
 
