@@ -22,6 +22,14 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+def _assert_one_line_error(args: list[str], needle: str) -> None:
+    """``iltl ARGS`` exits with status 2 and one line ``iltl: error: ...`` naming ``needle``."""
+    res = _run(*args)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("iltl: error: ") and needle in lines[0]
+
+
 def test_help_imports_nothing_heavy():
     # what makes --help fast: no numerical package is imported (its time is not asserted here)
     code = (
@@ -74,10 +82,7 @@ def test_builtin_domain_specs(capsys):
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(args, needle):
-    res = _run(*args)
-    assert res.returncode == 2, res.stderr
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("iltl: error: ") and needle in lines[0]
+    _assert_one_line_error(args, needle)
 
 
 def test_malformed_file_error_names_file_line_column(tmp_path):
@@ -173,10 +178,7 @@ def test_translate_ap_definitions_and_simplex(capsys):
     ],
 )
 def test_translate_bad_input(args, needle):
-    res = _run(*args)
-    assert res.returncode == 2, res.stderr
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("iltl: error: ") and needle in lines[0]
+    _assert_one_line_error(args, needle)
 
 
 def test_render_bad_hoa_file(tmp_path):

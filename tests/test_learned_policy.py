@@ -93,6 +93,26 @@ def test_load_checks_model_and_formula(tmp_path: Path,
         load_policy(js, P)
 
 
+def test_old_files_with_the_literal_rules_key(tmp_path: Path,
+                                              learned: tuple[Product, LearnedPolicy]) -> None:
+    """Files of older versions carry "literal_paper_rules": false is ignored, true refused."""
+    P, pol = learned
+    js, _ = pol.save(tmp_path / "pol.json")
+    meta = json.loads(js.read_text())
+    assert "literal_paper_rules" not in meta
+    meta["literal_paper_rules"] = False
+    js.write_text(json.dumps(meta))
+    back = load_policy(js, P)
+    assert type(back) is LearnedPolicy
+    b = pol.node_beliefs[0]
+    assert back.act(b, int(pol.node_q[0])) == pol.act(b, int(pol.node_q[0]))
+    meta["literal_paper_rules"] = True
+    js.write_text(json.dumps(meta))
+    with pytest.raises(PolicyError, match="literal A_safe rules") as err:
+        load_policy(js, P)
+    assert "\n" not in str(err.value) and str(js) in str(err.value)
+
+
 def test_tracking_controller_follows_the_controller(learned: tuple[Product, LearnedPolicy]) -> None:
     """Along simulated runs, the tracker's (b, q) is the Bayes filter and the automaton run, and
     its actions are those of the verifier-facing controller."""

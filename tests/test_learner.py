@@ -20,7 +20,8 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from model_strategies import region, rewards, transitions
+from literal_rules import LiteralPolicy, learn_literal
+from model_strategies import observed_model
 from scipy.optimize import linprog
 from scipy.sparse.linalg import spsolve
 
@@ -296,7 +297,7 @@ def judge(P: Product, policy: Any) -> tuple[float, float]:
     assert abs(v.value - sat) < 1e-9, (v.value, sat)
     # the default controller leaves the LDBA's jumps to the verifier (same model actions): its
     # figure is P(belief sequence satisfies phi), never below the policy's own run's
-    if not policy.literal_paper_rules:
+    if not isinstance(policy, LiteralPolicy):  # the literal rules always use their own moves
         by_verifier = verify_exact(P, policy.controller(), compare_max=False)
         assert by_verifier.value >= sat - 1e-9, (by_verifier.value, sat)
     return sat, rew
@@ -361,7 +362,7 @@ def test_literal_a_safe_loops_in_value_preserving_state() -> None:
     """A_safe = {Q_p = 1}: 'stay' and 'go' both have Q_p = 1, reward prefers 'stay' and the
     executed policy never visits the goal. Ours (tolerance + progress) satisfies surely."""
     P, max_sat, best = reference("stay-go")
-    lit = learn(P, rng=np.random.default_rng(0), literal_paper_rules=True)
+    lit = learn_literal(P, rng=np.random.default_rng(0))
     assert lit.graph_satisfaction == 1.0  # what the literal rules believe
     sat_lit, _ = judge(P, lit.policy)
     assert sat_lit == 0.0
@@ -378,7 +379,7 @@ def test_literal_vp_one_on_accepting_states_is_unsound() -> None:
                      np.zeros((1, 2)), 0.95, [0.4, 0.6], name="static")
     P = product(m, translate("G (b[s1] - 0.5 > 0)"))
     assert P.is_accepting(P.initial_state)
-    lit = learn(P, rng=np.random.default_rng(0), literal_paper_rules=True)
+    lit = learn_literal(P, rng=np.random.default_rng(0))
     ours = learn(P, rng=np.random.default_rng(0))
     assert lit.graph_satisfaction == 1.0
     assert ours.graph_satisfaction == 0.0
@@ -388,7 +389,7 @@ def test_literal_vp_one_on_accepting_states_is_unsound() -> None:
 
 def test_literal_rules_lose_satisfaction_on_grid() -> None:
     P, max_sat, _ = reference("grid-safe-goal")
-    lit = learn(P, rng=np.random.default_rng(0), literal_paper_rules=True)
+    lit = learn_literal(P, rng=np.random.default_rng(0))
     sat, _ = judge(P, lit.policy)
     assert sat < max_sat - 0.1
 
@@ -494,14 +495,7 @@ FORMULAS = ["G F (P(goal) > 0.5)", "F G (P(goal) > 0.5)", "G (P(goal) < 0.5)",
 
 @st.composite
 def random_models(draw: st.DrawFn) -> tuple[POMDP, str]:
-    S = draw(st.integers(2, 4))
-    A = draw(st.integers(1, 3))
-    T = transitions(draw, S, A)
-    R = rewards(draw, S, A, 1, 5)
-    goal = region(draw, S)
-    p0 = np.zeros(S)
-    p0[0] = 1.0
-    m = POMDP.create(S, A, S, T, np.eye(S), R, 0.9, p0, regions={"goal": goal}, name="random")
+    m = observed_model(draw, (2, 4), (1, 3), (1, 5), "random")
     return m, draw(st.sampled_from(FORMULAS))
 
 

@@ -19,7 +19,7 @@ import pytest
 import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from model_strategies import region, rewards, transitions
+from model_strategies import observed_model
 
 from automata.translator import translate
 from toolkit.learner import learn
@@ -99,17 +99,7 @@ def induced_mdp(P: Product, controller: Any, max_nodes: int = 50_000) -> FiniteM
 
 @st.composite
 def observed_models(draw: st.DrawFn) -> tuple[POMDP, str]:
-    S = draw(st.integers(2, 3))
-    A = draw(st.integers(1, 2))
-    T = transitions(draw, S, A)
-    R = rewards(draw, S, A, 0, 4)
-    goal = region(draw, S)
-    p0 = np.zeros(S)
-    if draw(st.booleans()):
-        p0[0] = 1.0
-    else:
-        p0[[0, 1]] = [0.25, 0.75] if draw(st.booleans()) else [0.5, 0.5]
-    m = POMDP.create(S, A, S, T, np.eye(S), R, 0.9, p0, regions={"goal": goal}, name="observed")
+    m = observed_model(draw, (2, 3), (1, 2), (0, 4), "observed", mixed_start=True)
     return m, draw(st.sampled_from(FORMULAS))
 
 

@@ -106,6 +106,53 @@ def test_rocksample_4_4_against_sarsop():
     assert r.lower <= 17.9245 + 1e-3 <= r.upper + 2e-3
 
 
+def _old_learner_mdp_values(model, tol=1e-9):
+    """The learner's former copy of the MDP bound (value iteration up from 0), kept here as
+    the reference that the shared :func:`mdp_values` must reproduce exactly."""
+    R = np.asarray(model.R, dtype=float)
+    gamma = float(model.discount)
+    V = np.zeros(R.shape[1])
+    for _ in range(100_000):
+        V2 = np.max(np.stack([R[a] + gamma * np.asarray(model.T[a] @ V)
+                              for a in range(len(model.T))]), axis=0)
+        if np.max(np.abs(V2 - V)) < tol * (1.0 - gamma):
+            return V2
+        V = V2
+    return V
+
+
+def _old_pbvi_mdp_values(model, tol=1e-6):
+    """The former :func:`mdp_values` (down from max R / (1 - gamma)), the reference."""
+    gamma = model.discount
+    V = np.full(model.n_states, model.R.max() / (1.0 - gamma))
+    Q = np.repeat(V[None], model.n_actions, axis=0)
+    for _ in range(100_000):
+        Q = np.stack([model.R[a] + gamma * np.asarray(model.T[a] @ V)
+                      for a in range(model.n_actions)])
+        Vn = Q.max(axis=0)
+        done = np.max(np.abs(Vn - V)) <= tol
+        V = Vn
+        if done:
+            break
+    return Q
+
+
+@pytest.mark.parametrize("make", [domains.tiger, domains.gridworld, domains.exits_gridworld,
+                                  domains.tag, domains.rocksample])
+def test_one_mdp_bound_for_solver_and_learner(make):
+    """The solver's and the learner's fully observable MDP bound are one function: the same
+    numbers, bit for bit, as the two copies it replaced (dense and sparse T)."""
+    from automata.translator import translate
+    from toolkit.learner import LearnerConfig, _Learner
+    from toolkit.product import product
+
+    m = make()
+    np.testing.assert_array_equal(mdp_values(m), _old_pbvi_mdp_values(m))
+    learner = _Learner(product(m, translate("true")), LearnerConfig().resolved(m.discount),
+                       "exact", np.random.default_rng(0))
+    np.testing.assert_array_equal(learner.v_mdp, _old_learner_mdp_values(m))
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_bounds_are_ordered_on_random_models(seed):
     """blind <= any solver vector's value <= fast informed bound <= MDP, state by state."""

@@ -64,8 +64,54 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"iltl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, texts, add_arguments, run in _commands():
+        p = sub.add_parser(name, help=texts["help"], description=texts.get("description"))
+        add_arguments(p)
+        p.set_defaults(run=run)
+    return parser
 
-    p = sub.add_parser("demo", help="run the pipeline on the built-in grid world and explain it")
+
+def _commands() -> tuple[tuple[str, dict[str, str], Callable[[argparse.ArgumentParser], None],
+                               Callable[[argparse.Namespace], int]], ...]:
+    """The subcommands in the order of ``iltl --help``: name, the help (and description) of
+    its parser, the function that adds its arguments and the one that runs it."""
+    return (
+        ("demo", {"help": "run the pipeline on the built-in grid world and explain it"},
+         _demo_arguments, _cmd_demo),
+        ("info", {"help": "load a model, validate it and summarise it"},
+         _info_arguments, _cmd_info),
+        ("simulate", {"help": "simulate runs of a model under a simple policy"},
+         _simulate_arguments, _cmd_simulate),
+        ("translate", {
+            "help": "translate an iLTL formula to an LDBA (HOA on standard output by default)",
+            "description": "Translate an iLTL formula to a limit-deterministic Büchi automaton.",
+        }, _translate_arguments, _cmd_translate),
+        ("render", {"help": "draw an automaton (from a formula or a .hoa file)"},
+         _render_arguments, _cmd_render),
+        ("verify", {
+            "help": "the probability that a policy satisfies an iLTL formula (exact, Monte Carlo)",
+            "description": "Verify a policy against an iLTL constraint: the probability that "
+            "the belief sequence satisfies the formula (the Büchi condition on the product).",
+        }, _verify_arguments, _cmd_verify),
+        ("solve", {
+            "help": "learn a policy maximising reward under an iLTL constraint (Algorithm 1)",
+            "description": "Learn a policy for MODEL that maximises the probability of "
+            "satisfying the formula first and discounted reward second (the paper's Algorithm "
+            "1, with the corrections of docs/corrections.md).",
+        }, _solve_arguments, _cmd_solve),
+        ("run", {
+            "help": "run a saved policy on a model and print the trajectory",
+            "description": "Run a policy on the simulator, tracking the belief b and the LDBA "
+            "state q, and print one row per step and one per epsilon-move (* marks accepting "
+            "q). A policy from 'iltl solve' plays its own epsilon-moves; other policies take an "
+            "epsilon-move as soon as one is enabled (the rule 'first').",
+        }, _run_arguments, _cmd_run),
+        ("domain", {"help": "write a built-in domain as a .pomdp file"},
+         _domain_arguments, _cmd_domain),
+    )
+
+
+def _demo_arguments(p: argparse.ArgumentParser) -> None:
     _common(p)
     p.add_argument("--budget", type=float, default=20.0,
                    help="learning time in seconds (default 20)")
@@ -73,15 +119,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Monte Carlo runs per policy (default 2000)")
     p.add_argument("-o", "--output", type=Path,
                    help="a folder to keep the model, the LDBA diagram and the policy in")
-    p.set_defaults(run=_cmd_demo)
 
-    p = sub.add_parser("info", help="load a model, validate it and summarise it")
+
+def _info_arguments(p: argparse.ArgumentParser) -> None:
     _model_arg(p)
     _common(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(run=_cmd_info)
 
-    p = sub.add_parser("simulate", help="simulate runs of a model under a simple policy")
+
+def _simulate_arguments(p: argparse.ArgumentParser) -> None:
     _model_arg(p)
     _common(p)
     p.add_argument("--steps", type=int, default=10, help="steps per run (default 10)")
@@ -91,16 +137,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="always take this action (name or index); default: uniformly random actions",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(run=_cmd_simulate)
 
-    formats = ["hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text"]
-    p = sub.add_parser(
-        "translate",
-        help="translate an iLTL formula to an LDBA (HOA on standard output by default)",
-        description="Translate an iLTL formula to a limit-deterministic Büchi automaton.",
-    )
+
+#: Output formats of ``iltl translate``.
+_FORMATS = ("hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text")
+
+
+def _translate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("formula", metavar="FORMULA", help="e.g. 'F G (P(hazard) < 0.1)'")
-    p.add_argument("--format", choices=formats, default=None,
+    p.add_argument("--format", choices=list(_FORMATS), default=None,
                    help="output format (default: from the -o suffix, else hoa)")
     p.add_argument("-o", "--output", type=Path, help="write here instead of standard output")
     _ap_args(p)
@@ -110,23 +155,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-limit", type=int, default=None,
                    help="stop with an error beyond this many states (default 20000)")
     _common(p)
-    p.set_defaults(run=_cmd_translate)
 
-    p = sub.add_parser("render", help="draw an automaton (from a formula or a .hoa file)")
-    p.add_argument("source", metavar="FORMULA|FILE.hoa")
+
+def _render_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("source", metavar="FORMULA|FILE.hoa|FILE.gv",
+                   help="an iLTL formula, an automaton in HOA, or Graphviz DOT text (.gv, .dot: "
+                        "laid out as it is, e.g. a belief graph from iltl verify --graph)")
     p.add_argument("-o", "--output", type=Path, required=True,
                    help="the picture: .svg, .png, .pdf, .dot or .tex (TikZ)")
     _ap_args(p)
     p.add_argument("--timeout", type=float, default=10.0, help="layout time limit in seconds")
     _common(p)
-    p.set_defaults(run=_cmd_render)
 
-    p = sub.add_parser(
-        "verify",
-        help="the probability that a policy satisfies an iLTL formula (exact, Monte Carlo)",
-        description="Verify a policy against an iLTL constraint: the probability that the "
-        "belief sequence satisfies the formula (the Büchi condition on the product).",
-    )
+
+def _verify_arguments(p: argparse.ArgumentParser) -> None:
     _model_arg(p)
     p.add_argument("--policy", required=True, metavar="P",
                    help="a learned policy (.json from 'iltl solve'), a SARSOP .policy file, a "
@@ -137,7 +179,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epsilon", choices=["optimal", "never", "first"], default="optimal",
                    help="how epsilon-moves are resolved for policies that do not choose them "
                    "(default optimal: P(the belief sequence satisfies F))")
-    g = p.add_argument_group("exact analysis")
+    _exact_arguments(p.add_argument_group("exact analysis"))
+    _montecarlo_arguments(p.add_argument_group("Monte Carlo"))
+    p.add_argument("--json", action="store_true", help="print one JSON object per method")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _common(p)
+
+
+def _exact_arguments(g: argparse._ArgumentGroup) -> None:
     g.add_argument("--tolerance", type=float, default=1e-15,
                    help="beliefs with the same label, equal up to this relative tolerance on "
                    "the same support, are merged (default 1e-15: a few units in the last "
@@ -149,7 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the maximum over all policies on the explored belief MDP")
     g.add_argument("--graph", type=Path, default=None,
                    help="export the explored graph (.dot, .graphml, .svg, .png or .pdf)")
-    g = p.add_argument_group("Monte Carlo")
+
+
+def _montecarlo_arguments(g: argparse._ArgumentGroup) -> None:
     g.add_argument("--runs", type=int, default=None,
                    help="number of runs (default: from --precision and --confidence)")
     g.add_argument("--precision", type=float, default=0.01,
@@ -159,18 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--window", type=int, default=None,
                    help="accepting if an accepting state was seen in the last K steps")
     g.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
-    p.add_argument("--json", action="store_true", help="print one JSON object per method")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    _common(p)
-    p.set_defaults(run=_cmd_verify)
 
-    p = sub.add_parser(
-        "solve",
-        help="learn a policy maximising reward under an iLTL constraint (Algorithm 1)",
-        description="Learn a policy for MODEL that maximises the probability of satisfying "
-        "the formula first and discounted reward second (the paper's Algorithm 1, with the "
-        "corrections of docs/corrections.md).",
-    )
+
+def _solve_arguments(p: argparse.ArgumentParser) -> None:
     _model_arg(p)
     p.add_argument("--formula", default="true", metavar="F",
                    help="the iLTL constraint (default: true, an unconstrained POMDP)")
@@ -207,15 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar or log lines")
     _common(p)
-    p.set_defaults(run=_cmd_solve)
 
-    p = sub.add_parser(
-        "run", help="run a saved policy on a model and print the trajectory",
-        description="Run a policy on the simulator, tracking the belief b and the LDBA state q, "
-        "and print one row per step and one per epsilon-move (* marks accepting q). A policy "
-        "from 'iltl solve' plays its own epsilon-moves; other policies take an epsilon-move "
-        "as soon as one is enabled (the rule 'first').",
-    )
+
+def _run_arguments(p: argparse.ArgumentParser) -> None:
     _model_arg(p)
     p.add_argument("--policy", required=True, metavar="P",
                    help="a policy from 'iltl solve' (.json), a SARSOP .policy file, a "
@@ -226,17 +262,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=20, help="steps to run (default 20)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _common(p)
-    p.set_defaults(run=_cmd_run)
 
-    p = sub.add_parser("domain", help="write a built-in domain as a .pomdp file")
+
+def _domain_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "name", metavar="NAME",
         help="tiger, gridworld, gridworld-exits, tag, rocksample or rocksample:N,K"
     )
     p.add_argument("-o", "--output", type=Path, required=True, help="the .pomdp file to write")
     _common(p)
-    p.set_defaults(run=_cmd_domain)
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -434,7 +468,7 @@ def _cmd_translate(args: argparse.Namespace) -> int:
     if fmt is None:
         suffix = args.output.suffix.lower().lstrip(".") if args.output else ""
         fmt = {"tex": "tikz", "gv": "dot", "txt": "text"}.get(suffix, suffix) or "hoa"
-        if fmt not in ("hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text"):
+        if fmt not in _FORMATS:
             raise IltlError(f"{args.output}: unknown output suffix; pass --format")
     if fmt in ("svg", "png", "pdf"):
         from automata.draw import render_bytes
@@ -461,9 +495,30 @@ def _cmd_translate(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from automata.draw import render
 
+    if Path(args.source).suffix.lower() in (".gv", ".dot") and Path(args.source).exists():
+        return _render_dot_file(Path(args.source), args.output, args.timeout)
     auto = _automaton(args, args.source)
     render(auto, args.output, timeout=args.timeout)
     print(f"wrote {args.output} ({auto.n_states} states)")
+    return 0
+
+
+def _render_dot_file(source: Path, output: Path, timeout: float) -> int:
+    """``iltl render FILE.gv -o OUT``: Graphviz text laid out by the project's renderer."""
+    from automata.draw import render_source
+    from toolkit.errors import IltlError
+    from toolkit.fileio import atomic_write_bytes
+
+    fmt = output.suffix.lower().lstrip(".")
+    if fmt not in ("svg", "png", "pdf"):
+        raise IltlError(f"{output}: a DOT source renders to .svg, .png or .pdf")
+    try:
+        text = source.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise IltlError(f"{source}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    atomic_write_bytes(output, render_source(text, fmt, timeout=timeout, what=str(source),
+                                             error=IltlError))
+    print(f"wrote {output}")
     return 0
 
 
@@ -699,9 +754,8 @@ def _verify_learned(args: argparse.Namespace, prod: Any, res: Any, rng: Any,
 def _cmd_run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from toolkit import belief
     from toolkit.errors import IltlError
-    from toolkit.simulate import Simulator
+    from toolkit.simulate import HistoryRecorder, simulate
 
     if args.steps < 0:
         raise IltlError(f"--steps must be >= 0, got {args.steps}")
@@ -712,37 +766,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     args.formula = formula
     prod = _product(args, model)
     ctrl = _run_controller(load_policy(args.policy, prod), prod)
-    rng = np.random.default_rng(args.seed)
-    sim = Simulator(model)
-    s = int(sim.initial_states(1, rng)[0])
-    b, q, m = model.p0.copy(), prod.initial_state, ctrl.memory0
-    rows: list[dict[str, Any]] = []
-    total, t, jumps = 0.0, 0, 0
-    while t < args.steps:
-        a = ctrl.act(b, q, m)
-        if prod.is_epsilon(a):
-            # an epsilon-move: its own row, at the time of the step it precedes
-            jumps += 1
-            if jumps > prod.ldba.n_states:  # epsilon-edges go from Q_I to Q_A: no cycles
-                raise IltlError(f"the policy keeps choosing epsilon-moves at step {t}")
-            q = prod.epsilon_actions[a - model.n_actions][1]
-            m = ctrl.next_memory(m, a, -1)
-            rows.append({"t": t, "action": prod.action_name(a), "observation": None,
-                         "reward": 0.0, "ldba_state": q, "accepting": bool(prod.is_accepting(q)),
-                         "state": model.states[s]})
-            continue
-        jumps = 0
-        out = sim.step(s, a, rng)
-        o, r = int(out.observation[0]), float(out.reward[0])
-        q = int(prod.automaton_step(q, b[None, :])[0]) if q >= 0 else q
-        b = belief.update(model, b, a, o)
-        m = ctrl.next_memory(m, a, o)
-        s = int(out.state[0])
-        total += model.discount ** t * r
-        rows.append({"t": t, "action": model.actions[a], "observation": model.observations[o],
-                     "reward": r, "ldba_state": q, "accepting": bool(prod.is_accepting(q)),
-                     "state": model.states[s]})
-        t += 1
+    # one run of the closed loop, recorded: epsilon-moves are rows of their own, at the time
+    # of the step they precede
+    rec = HistoryRecorder(beliefs=False)
+    run = simulate(prod, ctrl, np.random.default_rng(args.seed), horizon=args.steps,
+                   recorder=rec)
+    total = float(run.returns[0])
+    rows: list[dict[str, Any]] = [
+        {"t": h.t, "action": h.action_name,
+         "observation": None if h.observation is None else model.observations[h.observation],
+         "reward": h.reward, "ldba_state": h.q, "accepting": bool(prod.is_accepting(h.q)),
+         "state": model.states[h.state]}
+        for h in rec.history(0)
+    ]
     if args.json:
         print(json.dumps({"model": model.name, "formula": formula, "seed": args.seed,
                           "steps": rows, "discounted_return": total}))

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
-from toolkit.errors import IltlError
+from toolkit.errors import MDPError
 
 __all__ = [
     "FiniteMDP",
@@ -48,10 +48,6 @@ _ROW_SUM_TOL = 1e-9
 #: Policy iteration switches a state's choice only when it improves by more than this, so that
 #: rounding noise cannot make it cycle or pick a value-preserving loop (see max_reachability).
 _IMPROVE_TOL = 1e-13
-
-
-class MDPError(IltlError, ValueError):
-    """A finite chain or MDP that is ill-formed (shapes, distributions, empty choice sets)."""
 
 
 def _csr(P: Any, name: str = "P") -> sp.csr_array:

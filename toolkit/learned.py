@@ -72,6 +72,9 @@ LOSS_UNITS = 8
 TWO_DISCOUNT_UNITS = 100
 #: The two-discount budget per run, in multiples of ``tau``.
 TWO_DISCOUNT_BUDGET = 10.0
+#: A key of files written by older versions: true for policies of the paper's literal rules,
+#: which are refused; false (as in every other file) is ignored.
+_LEGACY_LITERAL_KEY = "literal_paper_rules"
 
 
 def belief_key(b: np.ndarray, q: int, decimals: int = KEY_DECIMALS) -> tuple[int, bytes]:
@@ -94,11 +97,10 @@ def ldba_fingerprint(product: Product) -> dict[str, Any]:
     """What identifies the product's automaton: sizes, acceptance and a hash of its transitions."""
     ldba = product.ldba
     h = hashlib.sha256()
-    n_letters = 1 << ldba.n_aps
-    if ldba.n_aps <= 16:
-        letters = np.arange(n_letters, dtype=np.int64)
-        for q in range(ldba.n_states):
-            h.update(ldba.step_batch(np.full(n_letters, q), letters).tobytes())
+    table = ldba.step_table(max_cells=None)
+    if table is not None:
+        for row in table:
+            h.update(row.tobytes())
     h.update(repr(sorted(ldba.accepting)).encode())
     h.update(repr(list(ldba.epsilon_edges)).encode())
     h.update(repr(int(ldba.initial)).encode())
@@ -132,10 +134,8 @@ def is_trivial(product: Product) -> bool:
     ldba = product.ldba
     if ldba.n_states != 1 or 0 not in ldba.accepting or ldba.epsilon_edges:
         return False
-    n = 1 << ldba.n_aps
-    if ldba.n_aps > 16:
-        return False
-    return bool(np.all(ldba.step_batch(np.zeros(n, dtype=np.int64), np.arange(n)) == 0))
+    table = ldba.step_table(max_cells=None)
+    return table is not None and bool(np.all(table[0] == 0))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -145,12 +145,17 @@ class LearnedPolicy:
     Arrays: ``alphas`` ``(K, S)`` with tags ``alpha_q``, ``alpha_action`` (product action),
     ``alpha_label`` (letter of ``L(b)``); recorded nodes ``node_beliefs`` ``(N, S)``, ``node_q``,
     ``node_qr`` and ``node_qp`` ``(N, n_product_actions)`` (``-inf`` / ``nan`` where an action was
-    not evaluated), ``node_attractor`` ``(N,)`` (``-1``: none). ``qp`` names the ``Q_p`` method;
-    ``literal_paper_rules`` switches to the paper's ``A_safe = {Q_p = 1}`` without progress (only
-    so tests can show it fails). ``Q_r`` values within ``tie`` (absolute; the learner sets it
-    from its precision) or a relative :data:`TIE` of the best are ties, broken toward the
-    attractor action. Beliefs equal after rounding to ``merge_decimals`` decimals are one
-    recorded node.
+    not evaluated), ``node_attractor`` ``(N,)`` (``-1``: none). ``qp`` names the ``Q_p`` method.
+    ``Q_r`` values within ``tie`` (absolute; the learner sets it from its precision) or a
+    relative :data:`TIE` of the best are ties, broken toward the attractor action. Beliefs
+    equal after rounding to ``merge_decimals`` decimals are one recorded node.
+
+    Extension point: the rules of ``A_safe`` are the methods :meth:`admits` (which actions
+    ``A_safe`` admits) and :attr:`makes_progress` (the progress switch and the loss budget). A
+    subclass may override them to state other rules; :class:`toolkit.learner.Rules` builds its
+    policies with such a subclass (the tests state the paper's literal ``A_safe = {Q_p = 1}``
+    this way, to show that it fails). Files keep the arrays only: :func:`load_policy` returns
+    this class.
     """
 
     product: Product
@@ -167,7 +172,6 @@ class LearnedPolicy:
     tau: float = 1e-6
     patience: int = 200
     unconstrained: bool = False
-    literal_paper_rules: bool = False
     tie: float = 0.0
     merge_decimals: int = KEY_DECIMALS
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -331,18 +335,30 @@ class LearnedPolicy:
         known = enabled & ~np.isnan(qp)
         if not known.any():
             return enabled
-        if self.literal_paper_rules:
-            safe = known & (qp >= 1.0 - 1e-12)
-        else:
-            safe = (self.action_costs(qp, q) if costs is None else costs) <= budget
+        safe = known & self.admits(qp, q, budget, costs)
         return safe if safe.any() else known
+
+    def admits(self, qp: np.ndarray, q: int, budget: int = 0,
+               costs: np.ndarray | None = None) -> np.ndarray:
+        """The product actions ``A_safe`` admits at ``q``, as a mask: those whose
+        :meth:`action_costs` (``costs``, when the caller has them) fit in ``budget``.
+        :meth:`safe_actions` keeps the enabled ones with a known ``Q_p`` among them (all of
+        those where none is admitted). An extension point (see the class docstring)."""
+        return (self.action_costs(qp, q) if costs is None else costs) <= budget
+
+    @property
+    def makes_progress(self) -> bool:
+        """Whether the executed policy has the progress switch (the attractor after
+        ``patience`` steps, ties broken toward it) and spends a loss budget; False for
+        unconstrained policies. An extension point (see the class docstring)."""
+        return not self.unconstrained
 
     def decide(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
                letter: int | None = None, budget: int = 0) -> tuple[int, int]:
         """The product action at ``(b, q)`` and the loss-budget units it uses, with ``budget``
         units left (see :meth:`act`); ``letter`` is ``L(b)`` when the caller knows it."""
         qr, qp, attractor = self.values(b, q, letter)
-        if self.literal_paper_rules or self.unconstrained:
+        if not self.makes_progress:
             return self._lexicographic(qr, attractor, self.safe_actions(qp, q)), 0
         costs = self.action_costs(qp, q)
         a = self._lexicographic(qr, attractor, self.safe_actions(qp, q, budget, costs),
@@ -351,7 +367,7 @@ class LearnedPolicy:
 
     def _lexicographic(self, qr: np.ndarray, attractor: int, safe: np.ndarray,
                        steps_since_accepting: int = 0) -> int:
-        use_progress = not self.literal_paper_rules and not self.unconstrained
+        use_progress = self.makes_progress
         if use_progress and attractor >= 0 and steps_since_accepting >= self.patience:
             return attractor
         cand = np.flatnonzero(safe)
@@ -481,7 +497,6 @@ class LearnedPolicy:
             "loss_budget": self.budget_total,
             "patience": self.patience,
             "unconstrained": self.unconstrained,
-            "literal_paper_rules": self.literal_paper_rules,
             "tie": self.tie,
             "merge_decimals": self.merge_decimals,
             "info": _jsonable(self.info),
@@ -523,13 +538,9 @@ class _Execution:
         self.filter = filter_model
         self.k = patience
         self.A = product.n_model_actions
-        self.progress = not policy.literal_paper_rules and not policy.unconstrained
+        self.progress = policy.makes_progress
         self.accepting = frozenset(int(x) for x in product.ldba.accepting)
-        n_letters = 1 << product.ldba.n_aps
-        self.table = (np.array([product.ldba.step_batch(np.full(n_letters, q),
-                                                        np.arange(n_letters))
-                                for q in range(product.ldba.n_states)], dtype=np.int64)
-                      if product.ldba.n_aps <= 12 else None)
+        self.table = product.ldba.step_table(max_aps=12, max_cells=None)
         self.letters: dict[bytes, int] = {}
         self.chosen: dict[tuple[Any, ...], tuple[int, int]] = {}
         self.moved: dict[tuple[Any, ...], tuple[int, bytes]] = {}
@@ -593,9 +604,12 @@ class _Execution:
                 q2 = int(self.table[q, self.letter(b, bb)])
             else:
                 q2 = int(self.product.automaton_step(q, b[None, :])[0])
-            un = np.asarray(b @ self.filter.T[a]).ravel() * self.filter.Z[a][:, o]
-            tot = float(un.sum())
-            b2 = un / tot if tot > 0 else b  # an impossible observation keeps the belief
+            # The filter's Bayes update (toolkit.belief's kernel, one observation; a sparse
+            # T stays sparse); an impossible observation keeps the belief.
+            from toolkit.belief import bayes_actions, update_rows
+
+            upd = update_rows(bayes_actions(self.filter)[a], b, a, o)
+            b2 = upd.beliefs if upd.probabilities > 0 else b
             out = self.moved[key] = (q2, self.key(b2))
         return out
 
@@ -705,22 +719,27 @@ def _jsonable(x: Any) -> Any:
     return str(x)
 
 
+#: What a policy file must share with the product it is loaded for: per section of its
+#: metadata, the fingerprint function, the keys compared (in this order) and the message.
+_CHECKED: tuple[tuple[str, Any, tuple[str, ...], str], ...] = (
+    ("model", lambda product: model_fingerprint(product.model),
+     ("n_states", "n_actions", "n_observations", "states", "actions", "observations", "name"),
+     "a model with {key} = {want}, but this model has {have}"),
+    ("ldba", ldba_fingerprint,
+     ("formula", "aps", "n_states", "initial", "accepting", "epsilon_edges",
+      "transitions_sha256"),
+     "another formula or automaton ({key}: {want} vs {have})"),
+)
+
+
 def _check_meta(meta: dict[str, Any], product: Product, where: str = "") -> None:
     pre = f"{where}: " if where else ""
-    want_m, have_m = meta.get("model", {}), model_fingerprint(product.model)
-    for key in ("n_states", "n_actions", "n_observations", "states", "actions", "observations",
-                "name"):
-        if want_m.get(key) != have_m[key]:
-            raise PolicyError(
-                f"{pre}the policy was learned for a model with {key} = "
-                f"{_short(want_m.get(key))}, but this model has {_short(have_m[key])}")
-    want_l, have_l = meta.get("ldba", {}), ldba_fingerprint(product)
-    for key in ("formula", "aps", "n_states", "initial", "accepting", "epsilon_edges",
-                "transitions_sha256"):
-        if want_l.get(key) != have_l[key]:
-            raise PolicyError(
-                f"{pre}the policy was learned for another formula or automaton ({key}: "
-                f"{_short(want_l.get(key))} vs {_short(have_l[key])})")
+    for section, fingerprint, keys, mismatch in _CHECKED:
+        want, have = meta.get(section, {}), fingerprint(product)
+        for key in keys:
+            if want.get(key) != have[key]:
+                raise PolicyError(f"{pre}the policy was learned for " + mismatch.format(
+                    key=key, want=_short(want.get(key)), have=_short(have[key])))
 
 
 def _short(x: Any) -> str:
@@ -750,6 +769,10 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
     if meta.get("version") != VERSION:
         raise PolicyError(f"{p}: learned-policy version {meta.get('version')!r}; this toolkit "
                           f"reads version {VERSION}")
+    if meta.get(_LEGACY_LITERAL_KEY):
+        raise PolicyError(f"{p}: the policy was learned with the paper's literal A_safe rules "
+                          f"({_LEGACY_LITERAL_KEY}), which this toolkit no longer runs; learn "
+                          "it again")
     if isinstance(product_or_model, Product):
         prod = product_or_model
     elif isinstance(product_or_model, POMDP):
@@ -777,7 +800,6 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"], arrays["node_qp"],
         arrays["node_attractor"], qp=str(meta["qp"]), tau=float(meta["tau"]),
         patience=int(meta["patience"]), unconstrained=bool(meta["unconstrained"]),
-        literal_paper_rules=bool(meta.get("literal_paper_rules", False)),
         tie=float(meta.get("tie", 0.0)),
         loss_budget=float(meta["loss_budget"]) if "loss_budget" in meta else None,
         merge_decimals=int(meta.get("merge_decimals", KEY_DECIMALS)),

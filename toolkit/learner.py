@@ -56,9 +56,9 @@ stand for a plan that leaves ``A_safe`` there, so values at recorded beliefs are
 vectors computed at them (node-local), and the tagged vector sets serve other beliefs.
 
 Epsilon-actions move ``q`` only: no reward and no discount (the belief sequence does not advance).
-``literal_paper_rules=True`` replaces ``Q_p`` by the paper's literal rules (``V_p = 1`` on
-accepting product states, i.e. reachability of ``B x``) and ``A_safe`` by ``{a : Q_p = 1}``,
-without progress; it exists **only** so that tests can show that these rules fail.
+The rules that make ``A_safe`` and the policy from ``Q_p`` are a :class:`Rules` object
+(``rules``, default: the corrected rules above), an extension point for experiments: the tests
+state the paper's literal rules with one, to show that they fail.
 """
 
 from __future__ import annotations
@@ -78,6 +78,7 @@ import scipy.sparse.linalg as spla
 
 from toolkit.errors import ModelError
 from toolkit.learned import KEY_DECIMALS, MERGE_DECIMALS, TIE, LearnedPolicy, is_trivial
+from toolkit.pbvi import mdp_values
 from toolkit.product import Product
 from toolkit.sampler import ProductSampler
 
@@ -335,22 +336,6 @@ def _two_discount(mdp: Any, gamma: float, gamma_b: float, max_iterations: int = 
     return np.asarray(V), np.asarray(r + d * (T @ V))
 
 
-def _mdp_values(model: Any, tol: float = 1e-9) -> np.ndarray:
-    """Optimal values of the fully observable MDP under ``model`` (value iteration): an upper
-    bound of the POMDP's value at every belief, ``V(b) <= b . V_MDP``."""
-    R = np.asarray(model.R, dtype=float)
-    gamma = float(model.discount)
-    T = [t for t in model.T]
-    V = np.zeros(R.shape[1])
-    for _ in range(100_000):
-        V2 = np.max(np.stack([R[a] + gamma * np.asarray(T[a] @ V) for a in range(len(T))]),
-                    axis=0)
-        if np.max(np.abs(V2 - V)) < tol * (1.0 - gamma):
-            return V2
-        V = V2
-    return V
-
-
 # -- the learner -----------------------------------------------------------------------------
 
 
@@ -367,7 +352,7 @@ class _Learner:
         self.gamma_p = cfg.gamma
         self.gamma_b = cfg.gamma_b
         self.patience = cfg.patience
-        self.literal = cfg.literal_paper_rules
+        self.rules = cfg.rules
         self.rng = rng
         self.sampler = ProductSampler(product, filter_model=cfg.filter_model, rng=rng,
                                       prior=cfg.prior, samples_per_pair=cfg.estimate_samples)
@@ -379,7 +364,10 @@ class _Learner:
         self.lb = float(np.min(self.f.R)) / (1.0 - self.gamma)
         self.ub = float(np.max(self.f.R)) / (1.0 - self.gamma)
         self.tie = 0.0  # set by learn() from the precision
-        self.v_mdp = _mdp_values(self.f)
+        # the fully observable MDP's values (an upper bound of the POMDP's at every belief),
+        # iterated up from 0 to within about 1e-9 of the optimum
+        self.v_mdp = mdp_values(self.f, tol=1e-9 * (1.0 - self.gamma),
+                                initial=np.zeros(self.f.n_states)).max(axis=0)
         self._plan_cache: tuple[Any, ...] = ()
         self._plan_version = -1
         self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
@@ -440,17 +428,16 @@ class _Learner:
     # -- Q_p --------------------------------------------------------------------------------
 
     def update_qp(self) -> None:
-        from toolkit.finite_mdp import max_buchi, max_reachability
+        from toolkit.finite_mdp import max_buchi
 
         g = self.g
         arrs = self.arrays()
         mdp, choice_of_pair, pair_of_choice = _graph_mdp(
             g, arrs, self.optimistic, self.proxy if self.use_proxy else None)
         N = g.n
-        if self.literal:
-            target = np.append(np.asarray(self.product.is_accepting(g.q[:N]), bool),
-                               self.optimistic)
-            V, choice = max_reachability(mdp, target)
+        own = self.rules.satisfaction(mdp)
+        if own is not None:
+            V, choice = own
             Q = mdp.transitions @ V
         elif self.qp == "exact":
             V, choice = max_buchi(mdp)
@@ -478,12 +465,7 @@ class _Learner:
         pa = np.asarray(g.pair_action, dtype=np.int64)
         table[pn, pa] = self.qp_pair
         known = ~np.isnan(table)
-        best = np.where(known.any(axis=1), np.nanmax(np.where(known, table, -np.inf), axis=1),
-                        0.0)
-        if self.literal:
-            safe = known & (np.nan_to_num(table, nan=-1.0) >= 1.0 - 1e-12)
-        else:
-            safe = known & (np.nan_to_num(table, nan=-np.inf) >= best[:, None] - self.tau)
+        safe = known & self.rules.safe(table, known, self.tau)
         empty = ~safe.any(axis=1)
         safe[empty] = known[empty]
         self.safe = safe
@@ -513,7 +495,7 @@ class _Learner:
             1.0, np.abs(np.where(np.isfinite(best), best, 0.0))))
         top = masked >= (best - tol)[:, None]
         act = np.argmax(top, axis=1)
-        if not self.literal:
+        if self.rules.progress:
             att = self.attractor[:N]
             ok = att >= 0
             use = np.zeros(N, dtype=bool)
@@ -648,6 +630,51 @@ class _Learner:
         return frontier[np.lexsort((frontier, -occ[frontier]))]
 
 
+class Rules:
+    """How the learner makes ``A_safe`` and its policy from ``Q_p``: by default the corrected
+    rules of ``docs/corrections.md`` (sections 3 and 6), the default of ``LearnerConfig.rules``.
+
+    * :meth:`satisfaction` -- ``Q_p`` on the sampled graph; ``None`` (here) for the configured
+      method (``qp``: exact analysis or two-discount values);
+    * :meth:`safe` -- ``A_safe`` at the recorded beliefs: ``Q_p >= max Q_p - tau``;
+    * ``progress`` -- whether ``Q_r`` ties are broken toward the attractor action;
+    * ``policy_class`` -- the class of the returned policy, whose
+      :meth:`~toolkit.learned.LearnedPolicy.admits` and
+      :attr:`~toolkit.learned.LearnedPolicy.makes_progress` are the executed policy's rules;
+    * ``name`` -- the ``Q_p`` method reported (``LearnResult.qp``, ``LearnedPolicy.qp``);
+      ``None``: the method's own name;
+    * ``delegate_unconstrained`` -- whether the formula ``true`` (model-based, given filter)
+      may go to :func:`toolkit.pbvi.solve_unconstrained`, which knows nothing of these rules.
+
+    An extension point for experiments with other rules: subclass it and pass an instance as
+    ``learn(..., rules=...)``. The tests state the paper's literal rules this way
+    (``tests/literal_rules.py``), to show that they fail.
+    """
+
+    name: str | None = None
+    progress: bool = True
+    delegate_unconstrained: bool = True
+    policy_class: type[LearnedPolicy] = LearnedPolicy
+
+    def satisfaction(self, mdp: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(V, choice)`` on the sampled graph as a :class:`toolkit.finite_mdp.FiniteMDP`
+        (``mdp.accepting``: the accepting nodes, and the extra state of the unexpanded beliefs
+        while it counts as accepting), as :func:`toolkit.finite_mdp.max_buchi` returns them; or
+        ``None`` for the configured ``Q_p`` method."""
+        return None
+
+    def safe(self, table: np.ndarray, known: np.ndarray, tau: float) -> np.ndarray:
+        """``A_safe`` as a mask over ``table`` (``Q_p`` of the recorded nodes x product actions,
+        ``nan`` where ``known`` is false); the learner keeps the known entries of it and falls
+        back to all known actions where none is safe."""
+        best = np.where(known.any(axis=1), np.nanmax(np.where(known, table, -np.inf), axis=1),
+                        0.0)
+        return np.asarray(np.nan_to_num(table, nan=-np.inf) >= best[:, None] - tau)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
 @dataclasses.dataclass(frozen=True)
 class LearnerConfig:
     """The learner's options (see :func:`learn` for each); ``None`` means the default that
@@ -671,7 +698,7 @@ class LearnerConfig:
     gamma: float = 0.99999
     gamma_b: float = 0.99
     patience: int | None = None
-    literal_paper_rules: bool = False
+    rules: Rules = dataclasses.field(default_factory=Rules)
     prior: float = 1e-3
     estimate_samples: int = 200
     merge_decimals: int | None = None
@@ -702,6 +729,7 @@ class LearnerConfig:
             (c.tau is None or c.tau >= 0, f"tau = {c.tau!r}: must be non-negative"),
             (c.max_nodes is None or c.max_nodes >= 1,
              f"max_nodes = {c.max_nodes!r}: must be positive"),
+            (isinstance(c.rules, Rules), f"rules = {c.rules!r}: must be a toolkit.learner.Rules"),
         ):
             if not ok:
                 raise ModelError(msg)
@@ -747,8 +775,11 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
     exact only at their own belief). ``max_nodes`` defaults to ``800 * max_seconds`` (2,000 to
     200,000).
 
+    ``rules``: a :class:`Rules` (default: the corrected rules; an extension point).
+
     For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
-    :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values.
+    :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values
+    (unless ``rules`` says otherwise: :attr:`Rules.delegate_unconstrained`).
     """
     t0 = time.perf_counter()
     if not isinstance(product, Product):
@@ -762,7 +793,7 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
     cfg = cfg.resolved(float(product.model.discount))
     emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
     if is_trivial(product) and cfg.mode == "model-based" and cfg.filter_model == "given" \
-            and not cfg.literal_paper_rules:
+            and cfg.rules.delegate_unconstrained:
         return _unconstrained(product, cfg, rng, progress, emit, t0)
     auto = cfg.qp == "auto"
     # "auto": two-discount values while the sampled graph is open (they need no closed loops),
@@ -933,7 +964,7 @@ class _Run:
             policy, _root_value(L, qr_pair), float(L.vp[0]) if L.vp.size else 0.0, self.it,
             int(policy.alphas.shape[0]), int(g.records), int(g.n), float(self.residual),
             time.perf_counter() - self.t0, self.converged, cfg.mode,
-            "literal" if cfg.literal_paper_rules else L.qp, L.sampler.filter_kind,
+            cfg.rules.name or L.qp, L.sampler.filter_kind,
             tuple(self.notes), tuple(self.history), int(g.merged), float(g.merge_distance),
         )
 
@@ -1031,12 +1062,12 @@ def _make_policy(L: _Learner, qr_pair: np.ndarray, prune: str, patience: int, ta
         keep.append(members[np.asarray(kept, dtype=np.int64)])
     idx = np.concatenate(keep) if keep else np.zeros(0, dtype=np.int64)
     att = L.attractor[:N] if L.attractor.size == N else np.full(N, -1)
-    return LearnedPolicy(
+    return L.rules.policy_class(
         g.product, L.vec[idx], g.q[pn[idx]], pa[idx], letters[pn[idx]], g.B[:N].copy(),
         g.q[:N].copy(), qr_table, L.qp_table.copy(), att.copy(),
-        qp="literal" if L.literal else L.qp, tau=tau, patience=patience,
-        literal_paper_rules=L.literal, tie=L.tie, merge_decimals=L.g.decimals, info=info,
+        qp=L.rules.name or L.qp, tau=tau, patience=patience, tie=L.tie,
+        merge_decimals=L.g.decimals, info=info,
     )
 
 
-__all__ = ["LearnResult", "LearnerConfig", "format_record", "learn"]
+__all__ = ["LearnResult", "LearnerConfig", "Rules", "format_record", "learn"]

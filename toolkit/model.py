@@ -161,89 +161,19 @@ class POMDP:
         st = _check_names("state", self.states)
         ac = _check_names("action", self.actions)
         ob = _check_names("observation", self.observations)
-        object.__setattr__(self, "states", st)
-        object.__setattr__(self, "actions", ac)
-        object.__setattr__(self, "observations", ob)
-        n_s, n_a, n_o = len(st), len(ac), len(ob)
-
-        mats = tuple(self.T)
-        if len(mats) != n_a:
-            raise ModelError(f"T has {len(mats)} matrices, expected one per action ({n_a})")
-        frozen = []
-        for a, m in zip(ac, mats, strict=True):
-            if m.shape != (n_s, n_s):
-                raise ModelError(f"T[{a}] has shape {m.shape}, expected ({n_s}, {n_s})")
-            if sp.issparse(m):
-                m = _freeze_sparse(m)
-                vals, rows = m.data, np.repeat(np.arange(n_s), np.diff(m.indptr))
-                cols = m.indices
-            else:
-                m = _freeze(m)
-                rows, cols = np.nonzero(~np.isfinite(m) | (m < 0))
-                vals = m[rows, cols]
-            bad = np.flatnonzero(~np.isfinite(vals) | (vals < 0))
-            if bad.size:
-                i = bad[0]
-                raise ModelError(
-                    f"T[{a}, {st[rows[i]]}, {st[cols[i]]}] = {float(vals[i])!r}: "
-                    "probabilities must be finite and non-negative"
-                )
-            sums = np.asarray(m.sum(axis=1)).ravel()
-            _check_rows(sums, lambda i, a=a: f"T[{a}, {st[i]}, :]", "transition probabilities")
-            frozen.append(m)
-        object.__setattr__(self, "T", tuple(frozen))
-
-        Z = _freeze(self.Z)
-        if Z.shape != (n_a, n_s, n_o):
-            raise ModelError(f"Z has shape {Z.shape}, expected (A, S, O) = ({n_a}, {n_s}, {n_o})")
-        bad_idx = np.argwhere(~np.isfinite(Z) | (Z < 0))
-        if bad_idx.size:
-            a, s, o = bad_idx[0]
-            raise ModelError(
-                f"Z[{ac[a]}, {st[s]}, {ob[o]}] = {float(Z[a, s, o])!r}: "
-                "probabilities must be finite and non-negative"
-            )
-        for ai in range(n_a):
-            _check_rows(
-                Z[ai].sum(axis=1),
-                lambda i, ai=ai: f"Z[{ac[ai]}, {st[i]}, :]",
-                "observation probabilities",
-            )
-        object.__setattr__(self, "Z", Z)
-
-        R = _freeze(self.R)
-        if R.shape != (n_a, n_s):
-            raise ModelError(f"R has shape {R.shape}, expected (A, S) = ({n_a}, {n_s})")
-        bad_idx = np.argwhere(~np.isfinite(R))
-        if bad_idx.size:
-            a, s = bad_idx[0]
-            raise ModelError(f"R[{ac[a]}, {st[s]}] = {float(R[a, s])!r}: rewards must be finite")
-        object.__setattr__(self, "R", R)
-
-        d = float(self.discount)
-        if not (0.0 < d <= 1.0):
-            raise ModelError(f"discount = {self.discount!r}: must lie in (0, 1]")
-        object.__setattr__(self, "discount", d)
-
-        p0 = _freeze(self.p0)
-        if p0.shape != (n_s,):
-            raise ModelError(f"p0 has shape {p0.shape}, expected ({n_s},)")
-        bad = np.flatnonzero(~np.isfinite(p0) | (p0 < 0))
-        if bad.size:
-            i = int(bad[0])
-            raise ModelError(f"p0[{st[i]}] = {float(p0[i])!r}: must be finite and non-negative")
-        _check_rows(np.array([p0.sum()]), lambda i: "p0", "initial belief")
-        object.__setattr__(self, "p0", p0)
-
-        reg: dict[str, tuple[int, ...]] = {}
-        for rname, members in dict(self.regions).items():
-            if not isinstance(rname, str) or not rname:
-                raise ModelError(f"region names must be non-empty strings, got {rname!r}")
-            idx = tuple(sorted({int(i) for i in members}))
-            if idx and (idx[0] < 0 or idx[-1] >= n_s):
-                raise ModelError(f"region {rname!r} names state index outside 0..{n_s - 1}")
-            reg[rname] = idx
-        object.__setattr__(self, "regions", MappingProxyType(reg))
+        checked = {
+            "states": st,
+            "actions": ac,
+            "observations": ob,
+            "T": _checked_transitions(self.T, st, ac),
+            "Z": _checked_observations(self.Z, st, ac, ob),
+            "R": _checked_rewards(self.R, st, ac),
+            "discount": _checked_discount(self.discount),
+            "p0": _checked_initial_belief(self.p0, st),
+            "regions": _checked_regions(self.regions, len(st)),
+        }
+        for field, value in checked.items():
+            object.__setattr__(self, field, value)
 
     # -- sizes and names ----------------------------------------------------------------------
 
@@ -371,6 +301,108 @@ def _lookup(
     except (KeyError, TypeError):
         shown = ", ".join(names[:10]) + (", ..." if len(names) > 10 else "")
         raise ModelError(f"unknown {kind} {key!r} (known: {shown})") from None
+
+
+def _checked_transitions(T: Any, st: tuple[str, ...], ac: tuple[str, ...]) -> tuple[Any, ...]:
+    """T frozen (dense or sparse, as given), one row-stochastic ``S x S`` matrix per action."""
+    n_s, n_a = len(st), len(ac)
+    mats = tuple(T)
+    if len(mats) != n_a:
+        raise ModelError(f"T has {len(mats)} matrices, expected one per action ({n_a})")
+    frozen = []
+    for a, m in zip(ac, mats, strict=True):
+        if m.shape != (n_s, n_s):
+            raise ModelError(f"T[{a}] has shape {m.shape}, expected ({n_s}, {n_s})")
+        if sp.issparse(m):
+            m = _freeze_sparse(m)
+            vals, rows = m.data, np.repeat(np.arange(n_s), np.diff(m.indptr))
+            cols = m.indices
+        else:
+            m = _freeze(m)
+            rows, cols = np.nonzero(~np.isfinite(m) | (m < 0))
+            vals = m[rows, cols]
+        bad = np.flatnonzero(~np.isfinite(vals) | (vals < 0))
+        if bad.size:
+            i = bad[0]
+            raise ModelError(
+                f"T[{a}, {st[rows[i]]}, {st[cols[i]]}] = {float(vals[i])!r}: "
+                "probabilities must be finite and non-negative"
+            )
+        sums = np.asarray(m.sum(axis=1)).ravel()
+        _check_rows(sums, lambda i, a=a: f"T[{a}, {st[i]}, :]", "transition probabilities")
+        frozen.append(m)
+    return tuple(frozen)
+
+
+def _checked_observations(
+    Z: Any, st: tuple[str, ...], ac: tuple[str, ...], ob: tuple[str, ...]
+) -> np.ndarray:
+    """Z frozen, ``(A, S, O)`` with rows that are distributions."""
+    n_s, n_a, n_o = len(st), len(ac), len(ob)
+    Z = _freeze(Z)
+    if Z.shape != (n_a, n_s, n_o):
+        raise ModelError(f"Z has shape {Z.shape}, expected (A, S, O) = ({n_a}, {n_s}, {n_o})")
+    bad_idx = np.argwhere(~np.isfinite(Z) | (Z < 0))
+    if bad_idx.size:
+        a, s, o = bad_idx[0]
+        raise ModelError(
+            f"Z[{ac[a]}, {st[s]}, {ob[o]}] = {float(Z[a, s, o])!r}: "
+            "probabilities must be finite and non-negative"
+        )
+    for ai in range(n_a):
+        _check_rows(
+            Z[ai].sum(axis=1),
+            lambda i, ai=ai: f"Z[{ac[ai]}, {st[i]}, :]",
+            "observation probabilities",
+        )
+    return Z
+
+
+def _checked_rewards(R: Any, st: tuple[str, ...], ac: tuple[str, ...]) -> np.ndarray:
+    """R frozen, ``(A, S)`` and finite."""
+    R = _freeze(R)
+    if R.shape != (len(ac), len(st)):
+        raise ModelError(f"R has shape {R.shape}, expected (A, S) = ({len(ac)}, {len(st)})")
+    bad_idx = np.argwhere(~np.isfinite(R))
+    if bad_idx.size:
+        a, s = bad_idx[0]
+        raise ModelError(f"R[{ac[a]}, {st[s]}] = {float(R[a, s])!r}: rewards must be finite")
+    return R
+
+
+def _checked_discount(discount: Any) -> float:
+    d = float(discount)
+    if not (0.0 < d <= 1.0):
+        raise ModelError(f"discount = {discount!r}: must lie in (0, 1]")
+    return d
+
+
+def _checked_initial_belief(p0: Any, st: tuple[str, ...]) -> np.ndarray:
+    """p0 frozen, a distribution over the states."""
+    p0 = _freeze(p0)
+    if p0.shape != (len(st),):
+        raise ModelError(f"p0 has shape {p0.shape}, expected ({len(st)},)")
+    bad = np.flatnonzero(~np.isfinite(p0) | (p0 < 0))
+    if bad.size:
+        i = int(bad[0])
+        raise ModelError(f"p0[{st[i]}] = {float(p0[i])!r}: must be finite and non-negative")
+    _check_rows(np.array([p0.sum()]), lambda i: "p0", "initial belief")
+    return p0
+
+
+def _checked_regions(
+    regions: Mapping[str, Iterable[int]], n_s: int
+) -> MappingProxyType[str, tuple[int, ...]]:
+    """Regions as sorted tuples of state indices (read-only mapping)."""
+    reg: dict[str, tuple[int, ...]] = {}
+    for rname, members in dict(regions).items():
+        if not isinstance(rname, str) or not rname:
+            raise ModelError(f"region names must be non-empty strings, got {rname!r}")
+        idx = tuple(sorted({int(i) for i in members}))
+        if idx and (idx[0] < 0 or idx[-1] >= n_s):
+            raise ModelError(f"region {rname!r} names state index outside 0..{n_s - 1}")
+        reg[rname] = idx
+    return MappingProxyType(reg)
 
 
 def _check_rows(sums: np.ndarray, where: Any, what: str) -> None:

@@ -155,36 +155,51 @@ def blind_lower_bound(
     """
     gamma = _check_discount(model)
     V = np.full((model.n_actions, model.n_states), model.R.min() / (1.0 - gamma))
-    for _ in range(max_iterations):
-        Vn = np.stack(
+
+    def step(V: np.ndarray) -> np.ndarray:
+        return np.stack(
             [model.R[a] + gamma * right_multiply(model.T[a], V[a]) for a in range(model.n_actions)]
         )
-        done = np.max(np.abs(Vn - V)) <= tol
-        V = Vn
-        if done:
-            break
-    return V
+
+    return _iterate(step, V, tol, max_iterations)
 
 
 def mdp_values(
-    model: POMDP, *, tol: float = 1e-6, max_iterations: int = 100_000
+    model: POMDP, *, tol: float = 1e-6, max_iterations: int = 100_000,
+    initial: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Q-values ``(A, S)`` of the fully observable MDP (an upper bound on the POMDP's),
-    iterated down from the constant ``max R / (1 - gamma)`` (every iterate is an upper bound).
+    """Q-values ``(A, S)`` of the fully observable MDP (an upper bound on the POMDP's: ``V(b)
+    <= b . max_a Q[a]``), by value iteration until no value ``max_a Q`` changes by more than
+    ``tol``. Iterated from ``initial`` values ``(S,)``, by default down from the constant
+    ``max R / (1 - gamma)`` (then every iterate is an upper bound).
     """
     gamma = _check_discount(model)
     n_a, n_s = model.n_actions, model.n_states
     big = _stack_rows([model.T[a] for a in range(n_a)])
-    V = np.full(n_s, model.R.max() / (1.0 - gamma))
-    Q = np.repeat(V[None], n_a, axis=0)
+    V = (np.full(n_s, model.R.max() / (1.0 - gamma)) if initial is None
+         else np.asarray(initial, dtype=float))
+
+    def step(V: np.ndarray) -> np.ndarray:
+        return model.R + gamma * np.asarray(big @ V).reshape(n_a, n_s)
+
+    return _iterate(step, np.repeat(V[None], n_a, axis=0), tol, max_iterations,
+                    value=lambda Q: Q.max(axis=0))
+
+
+def _iterate(step: Callable[[np.ndarray], np.ndarray], x: np.ndarray, tol: float,
+             max_iterations: int,
+             value: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """Value iteration ``x <- step(value(x))`` until no entry of ``value(x)`` (default: ``x``
+    itself) changes by more than ``tol``, or ``max_iterations``; returns the last ``x``."""
+    v = x if value is None else value(x)
     for _ in range(max_iterations):
-        Q = model.R + gamma * np.asarray(big @ V).reshape(n_a, n_s)
-        Vn = Q.max(axis=0)
-        done = np.max(np.abs(Vn - V)) <= tol
-        V = Vn
+        x = step(v)
+        vn = x if value is None else value(x)
+        done = np.max(np.abs(vn - v)) <= tol
+        v = vn
         if done:
             break
-    return Q
+    return x
 
 
 def fast_informed_bound(
@@ -652,52 +667,82 @@ def solve_unconstrained(
     """
     if not (0.0 <= deep <= 1.0 and kappa >= 0.0):
         raise ModelError(f"kappa = {kappa!r}, deep = {deep!r}: need kappa >= 0, 0 <= deep <= 1")
+    opt = _Options(max_seconds, precision, max_iterations, prune, kappa, deep, lower_trials,
+                   polish, merge_tol)
     with single_threaded_blas():
-        return _solve(model, rng, max_seconds, precision, max_iterations, progress, prune,
-                      initial_beliefs, kappa, deep, lower_trials, polish, merge_tol)
+        return _solve(model, rng, opt, progress, initial_beliefs)
 
 
-def _solve(
-    model: POMDP,
-    rng: np.random.Generator,
-    max_seconds: float,
-    precision: float,
-    max_iterations: int | None,
-    progress: Progress,
-    prune: Prune,
-    initial_beliefs: np.ndarray | None,
-    kappa: float,
-    deep: float,
-    lower_trials: bool,
-    polish: bool,
-    merge_tol: float,
-) -> SolverResult:
-    if prune not in ("pointwise", "lp", "both"):
-        raise ModelError(f"prune = {prune!r}: use 'pointwise', 'lp' or 'both'")
-    if not precision > 0:
-        raise ModelError(f"precision = {precision!r}: must be positive")
+@dataclasses.dataclass(frozen=True)
+class _Options:
+    """The options of :func:`solve_unconstrained` that steer the search."""
+
+    max_seconds: float
+    precision: float
+    max_iterations: int | None
+    prune: Prune
+    kappa: float
+    deep: float
+    lower_trials: bool
+    polish: bool
+    merge_tol: float
+
+
+def _solve(model: POMDP, rng: np.random.Generator, opt: _Options, progress: Progress,
+           initial_beliefs: np.ndarray | None) -> SolverResult:
+    if opt.prune not in ("pointwise", "lp", "both"):
+        raise ModelError(f"prune = {opt.prune!r}: use 'pointwise', 'lp' or 'both'")
+    if not opt.precision > 0:
+        raise ModelError(f"precision = {opt.precision!r}: must be positive")
     log = progress_printer(progress)
     start = time.perf_counter()
-    deadline = start + float(max_seconds)
+    deadline = start + float(opt.max_seconds)
     search = _Search(model, deadline)
     search.rng = rng
     p0 = np.asarray(model.p0, dtype=float)
     if initial_beliefs is not None:
-        B = np.atleast_2d(np.asarray(initial_beliefs, dtype=float))
-        if B.shape[1] != model.n_states:
-            raise ModelError(
-                f"initial_beliefs must have shape (N, {model.n_states}), got {B.shape}"
-            )
-        new, acts, _ = backup(model, B, search.alphas()[0])
-        for v, a in zip(new, acts, strict=True):
-            search._add_alpha(v, int(a))
-        for b in B:
-            s = np.flatnonzero(b)
-            search.witnesses.append(s, b[s])
+        _back_up_initial(model, search, initial_beliefs)
+    history: list[tuple[float, float, float]] = []
+    trials, lb0, ub0 = _run_trials(search, model, p0, opt, start, deadline, history, log)
+    converged = ub0 - lb0 <= opt.precision
+    W = sp.vstack([search.witnesses.csr(model.n_states), sp.csr_array(p0[None])], format="csr")
+    alphas, acts = _final_vectors(model, search, W, opt, converged, deadline)
+    lower = float(np.max(alphas @ p0))
+    seconds = time.perf_counter() - start
+    history.append((seconds, lower, float(ub0)))
+    log(f"pbvi: done {seconds:.1f}s trials {trials} lower {lower:.6g} upper {ub0:.6g} "
+        f"vectors {alphas.shape[0]}")
+    return SolverResult(policy=AlphaVectorPolicy(alphas, acts), lower=lower, upper=float(ub0),
+                        iterations=trials, seconds=seconds, history=tuple(history),
+                        witnesses=W, converged=converged)
+
+
+def _back_up_initial(model: POMDP, search: _Search, initial_beliefs: np.ndarray) -> None:
+    """Back up the ``initial_beliefs`` of :func:`solve_unconstrained` first; they join the
+    witnesses."""
+    B = np.atleast_2d(np.asarray(initial_beliefs, dtype=float))
+    if B.shape[1] != model.n_states:
+        raise ModelError(
+            f"initial_beliefs must have shape (N, {model.n_states}), got {B.shape}"
+        )
+    new, acts, _ = backup(model, B, search.alphas()[0])
+    for v, a in zip(new, acts, strict=True):
+        search._add_alpha(v, int(a))
+    for b in B:
+        s = np.flatnonzero(b)
+        search.witnesses.append(s, b[s])
+
+
+def _run_trials(search: _Search, model: POMDP, p0: np.ndarray, opt: _Options, start: float,
+                deadline: float, history: list[tuple[float, float, float]],
+                log: Callable[[str], None]) -> tuple[int, float, float]:
+    """Trials from ``p0`` until the gap there is at most the precision, the deadline passes or
+    the trials run out; ``history`` gets ``(seconds, lower, upper)`` after each. Returns the
+    number of trials and the final bounds at ``p0``."""
+    precision, kappa = opt.precision, opt.kappa
     # the depth where any gap is below precision: beyond it a trial cannot help
     span = (model.R.max() - model.R.min()) / (1.0 - model.discount)
     max_depth = int(np.ceil(np.log(max(span, precision) / precision) / -np.log(model.discount)))
-    history: list[tuple[float, float, float]] = []
     lb0, ub0 = search.lower(p0), search.upper(p0)
     history.append((time.perf_counter() - start, lb0, ub0))
     log(f"pbvi: start lower {lb0:.6g} upper {ub0:.6g}")
@@ -705,12 +750,13 @@ def _solve(
     last_prune = search.K
     next_log = start + 5.0
     while ub0 - lb0 > precision and time.perf_counter() < deadline:
-        if max_iterations is not None and trials >= max_iterations:
+        if opt.max_iterations is not None and trials >= opt.max_iterations:
             break
         # alternate deep trials (HSVI's fixed eps) with shallow ones (a fraction of the gap):
         # deep ones carry distant rewards to the root, shallow ones tighten the near beliefs
-        eps = max(precision, (kappa if trials % 2 else kappa * deep) * (ub0 - lb0))
-        search.trial(p0, eps, deadline, max_depth, by_lower=lower_trials and trials % 2 == 0)
+        eps = max(precision, (kappa if trials % 2 else kappa * opt.deep) * (ub0 - lb0))
+        search.trial(p0, eps, deadline, max_depth,
+                     by_lower=opt.lower_trials and trials % 2 == 0)
         trials += 1
         lb0, ub0 = search.lower(p0), min(ub0, search.upper(p0))
         history.append((time.perf_counter() - start, lb0, ub0))
@@ -723,35 +769,25 @@ def _solve(
                 f"pbvi: {history[-1][0]:.1f}s trials {trials} backups {search.backups} "
                 f"lower {lb0:.6g} upper {ub0:.6g} vectors {search.K} points {len(search.points)}"
             )
-    converged = ub0 - lb0 <= precision
+    return trials, lb0, ub0
+
+
+def _final_vectors(model: POMDP, search: _Search, W: sp.csr_array, opt: _Options,
+                   converged: bool, deadline: float) -> tuple[np.ndarray, np.ndarray]:
+    """The returned vectors: polished (``opt.polish``, once converged), then pruned as
+    ``opt.prune`` says (during the search the set is pruned point-wise when it doubles)."""
     alphas, acts = search.alphas()
-    W = sp.vstack([search.witnesses.csr(model.n_states), sp.csr_array(p0[None])], format="csr")
-    if polish and converged:
+    if opt.polish and converged:
         alphas, acts = _polish(model, alphas, acts, W, deadline)
-    # the final pruning (during the search the set is pruned point-wise when it doubles)
-    if prune in ("pointwise", "both"):
+    if opt.prune in ("pointwise", "both"):
         keep = prune_pointwise(alphas, W)
         alphas, acts = alphas[keep], acts[keep]
-    if prune in ("lp", "both"):
-        keep = prune_duplicates(alphas, merge_tol)
+    if opt.prune in ("lp", "both"):
+        keep = prune_duplicates(alphas, opt.merge_tol)
         alphas, acts = alphas[keep], acts[keep]
         keep = prune_lp(alphas)
         alphas, acts = alphas[keep], acts[keep]
-    lower = float(np.max(alphas @ p0))
-    seconds = time.perf_counter() - start
-    history.append((seconds, lower, float(ub0)))
-    log(f"pbvi: done {seconds:.1f}s trials {trials} lower {lower:.6g} upper {ub0:.6g} "
-        f"vectors {alphas.shape[0]}")
-    return SolverResult(
-        policy=AlphaVectorPolicy(alphas, acts),
-        lower=lower,
-        upper=float(ub0),
-        iterations=trials,
-        seconds=seconds,
-        history=tuple(history),
-        witnesses=W,
-        converged=converged,
-    )
+    return alphas, acts
 
 
 def _polish(

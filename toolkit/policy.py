@@ -50,15 +50,11 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from toolkit.errors import IltlError, ModelError, ParseError
+from toolkit.errors import ModelError, ParseError, PolicyError
 from toolkit.model import POMDP
 from toolkit.product import EpsilonMove, Product, ProductError
 
 EpsilonRule = str | Callable[[np.ndarray, int], "EpsilonMove | None"]
-
-
-class PolicyError(IltlError, ValueError):
-    """A policy that does not fit the model or product it is used with."""
 
 
 @runtime_checkable

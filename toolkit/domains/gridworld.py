@@ -94,6 +94,38 @@ def gridworld(
     n = w * h
     if n > MAX_CELLS:
         raise ModelError(f"width x height = {w} x {h} = {n} cells: at most {MAX_CELLS} allowed")
+    hz, gl, lm, st, ab = _check_regions(w, h, hazard, goal, landmarks, start, absorbing)
+    p_slip = check_probability("slip", slip)
+    acc = check_probability("sensor_accuracy", sensor_accuracy)
+    gamma = check_discount(discount)
+    r_step = check_real("step_cost", step_cost)
+    r_goal = check_real("goal_reward", goal_reward)
+    r_hazard = check_real("hazard_penalty", hazard_penalty)
+
+    spread = _neighbour_spread(w, h)
+    T = _transitions(w, h, spread, p_slip, _flat(ab, w))
+    Z = _readings(spread, acc, _flat(lm, w))
+    R = np.full(n, r_step)
+    R[_flat(hz, w)] += r_hazard
+    R[_flat(gl, w)] += r_goal
+    p0 = np.zeros(n)
+    p0[_flat(st, w)] = 1.0 / len(st)
+
+    idx = np.arange(n)
+    x, y = idx % w, idx // w
+    states = [f"c{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
+    observations = [f"o{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
+    regions = {"hazard": _flat(hz, w).tolist(), "goal": _flat(gl, w).tolist(),
+               "start": _flat(st, w).tolist()}
+    return POMDP.create(states, ACTIONS, observations, T, Z, R, gamma, p0, regions=regions,
+                        name=name)
+
+
+def _check_regions(
+    w: int, h: int, hazard: CellsArg, goal: CellsArg, landmarks: CellsArg | Literal["all"],
+    start: CellsArg, absorbing: CellsArg,
+) -> tuple[tuple[Cell, ...], ...]:
+    """The checked cells ``(hazard, goal, landmarks, start, absorbing)`` of :func:`gridworld`."""
     hz = check_cells("hazard", hazard, w, h)
     gl = check_cells("goal", goal, w, h)
     both = sorted(set(hz) & set(gl))
@@ -109,30 +141,35 @@ def gridworld(
     if not st:
         raise ModelError("start: at least one start cell is needed")
     ab = check_cells("absorbing", absorbing, w, h)
-    p_slip = check_probability("slip", slip)
-    acc = check_probability("sensor_accuracy", sensor_accuracy)
-    gamma = check_discount(discount)
-    r_step = check_real("step_cost", step_cost)
-    r_goal = check_real("goal_reward", goal_reward)
-    r_hazard = check_real("hazard_penalty", hazard_penalty)
+    return hz, gl, lm, st, ab
 
-    def flat(cells: Iterable[Cell]) -> np.ndarray:
-        return np.array([y * w + x for x, y in cells], dtype=np.int64)
 
+def _flat(cells: Iterable[Cell], w: int) -> np.ndarray:
+    """State indices of cells in a grid of width ``w``."""
+    return np.array([y * w + x for x, y in cells], dtype=np.int64)
+
+
+def _step(w: int, h: int, dx: int, dy: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every cell, the index of the cell ``(dx, dy)`` away and whether it is in the grid."""
+    idx = np.arange(w * h)
+    xp, yp = idx % w + dx, idx // w + dy
+    return yp * w + xp, (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
+
+
+def _neighbour_spread(w: int, h: int) -> sp.csr_array:
+    """The 4-neighbourhood adjacency, normalised per row (where a slip or a wrong reading goes);
+    rows without neighbours (1 x 1) stay put."""
+    n = w * h
     idx = np.arange(n)
-    x, y = idx % w, idx // w
-
-    # 4-neighbourhood adjacency, normalised per row; rows without neighbours (1 x 1) stay put
     nb_rows, nb_cols = [], []
     for dx, dy in MOVES[:4]:
-        xp, yp = x + dx, y + dy
-        ok = (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
+        target, ok = _step(w, h, dx, dy)
         nb_rows.append(idx[ok])
-        nb_cols.append((yp * w + xp)[ok])
+        nb_cols.append(target[ok])
     rows, cols = np.concatenate(nb_rows), np.concatenate(nb_cols)
     deg = np.bincount(rows, minlength=n).astype(float)
     lonely = idx[deg == 0]
-    spread = sp.csr_array(
+    return sp.csr_array(
         (
             np.concatenate([1.0 / deg[rows], np.ones(lonely.size)]),
             (np.concatenate([rows, lonely]), np.concatenate([cols, lonely])),
@@ -140,50 +177,35 @@ def gridworld(
         shape=(n, n),
     )
 
+
+def _transitions(w: int, h: int, spread: sp.csr_array, p_slip: float,
+                 absorbing: np.ndarray) -> list[sp.csr_array]:
+    """``T[a]`` for each action of :data:`MOVES`: the intended move (blocked at the boundary)
+    or, with probability ``p_slip``, a slip to a neighbour; absorbing cells keep the robot."""
+    n = w * h
+    idx = np.arange(n)
     moving = np.ones(n)
-    moving[flat(ab)] = 0.0
+    moving[absorbing] = 0.0
     keep, trap = sp.diags_array(moving), sp.diags_array(1.0 - moving)
     T = []
     for dx, dy in MOVES:
-        xp, yp = x + dx, y + dy
-        ok = (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
-        target = np.where(ok, yp * w + xp, idx)
-        intended = sp.csr_array((np.ones(n), (idx, target)), shape=(n, n))
+        target, ok = _step(w, h, dx, dy)
+        intended = sp.csr_array((np.ones(n), (idx, np.where(ok, target, idx))), shape=(n, n))
         Ta = keep @ ((1.0 - p_slip) * intended + p_slip * spread) + trap
         Ta = sp.csr_array(Ta)
         Ta.eliminate_zeros()
         T.append(Ta)
+    return T
 
+
+def _readings(spread: sp.csr_array, acc: float, exact: np.ndarray) -> np.ndarray:
+    """``Z[s', o]``: the own cell with probability ``acc``, otherwise a neighbour uniformly;
+    exact at the ``exact`` cells (landmarks)."""
+    n = spread.shape[0]
     Z = acc * np.eye(n) + (1.0 - acc) * spread.toarray()
-    exact = flat(lm)
     Z[exact, :] = 0.0
     Z[exact, exact] = 1.0
-
-    R = np.full(n, r_step)
-    R[flat(hz)] += r_hazard
-    R[flat(gl)] += r_goal
-
-    p0 = np.zeros(n)
-    p0[flat(st)] = 1.0 / len(st)
-
-    states = [f"c{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
-    observations = [f"o{cx}_{cy}" for cx, cy in zip(x, y, strict=True)]
-    return POMDP.create(
-        states,
-        ACTIONS,
-        observations,
-        T,
-        Z,
-        R,
-        gamma,
-        p0,
-        regions={
-            "hazard": flat(hz).tolist(),
-            "goal": flat(gl).tolist(),
-            "start": flat(st).tolist(),
-        },
-        name=name,
-    )
+    return Z
 
 
 def exact_landmark_gridworld(

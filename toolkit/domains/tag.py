@@ -92,19 +92,48 @@ def tag(
     r_miss = check_real("tag_penalty", tag_penalty)
 
     cells = tag_cells()
-    n = len(cells)  # 29
-    tagged = n  # opponent index of the tagged value
-    m = n + 1  # opponent values per robot cell
-    n_states = n * m
-    where = {c: i for i, c in enumerate(cells)}
-    xy = np.array(cells)
+    n = len(cells)  # 29; opponent index n stands for "tagged"
+    n_states = n * (n + 1)
+    neighbour = _neighbours(cells)
+    T = _transitions(n, neighbour, _opponent_moves(np.array(cells), neighbour, p_away))
+    Z = _observations(n)
 
-    # neighbour[d, i]: the cell reached from i by move d (i itself if blocked)
-    neighbour = np.array(
+    robot, opp = _robot_and_opponent(n)
+    R = np.full((len(ACTIONS), n_states), r_step)
+    R[4] = np.where(opp == n, 0.0, np.where(robot == opp, r_tag, r_miss))
+    p0 = np.where(opp == n, 0.0, 1.0 / (n * n))
+
+    states = [f"r{r}_o{o}" if o < n else f"r{r}_tagged" for r in range(n) for o in range(n + 1)]
+    observations = [f"o{i}" for i in range(n)] + ["yes"]
+    return POMDP.create(states, ACTIONS, observations, T, Z, R, gamma, p0,
+                        regions={"tagged": _index(n, np.arange(n), np.full(n, n)).tolist()},
+                        name="tag", storage="sparse")
+
+
+def _index(n: int, r: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """State indices of (robot cell, opponent value) pairs; opponent value ``n``: tagged."""
+    return r * (n + 1) + o
+
+
+def _robot_and_opponent(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The robot cell and the opponent value of every state, in state order."""
+    return np.repeat(np.arange(n), n + 1), np.tile(np.arange(n + 1), n)
+
+
+def _neighbours(cells: list[tuple[int, int]]) -> np.ndarray:
+    """``neighbour[d, i]``: the cell reached from ``i`` by move ``d`` (``i`` itself if
+    blocked)."""
+    where = {c: i for i, c in enumerate(cells)}
+    return np.array(
         [[where.get((x + dx, y + dy), i) for i, (x, y) in enumerate(cells)] for dx, dy in MOVES]
     )
 
-    # opponent[r, o, o']: the opponent's move from o while the robot (at r) moves
+
+def _opponent_moves(xy: np.ndarray, neighbour: np.ndarray, p_away: float) -> np.ndarray:
+    """``opponent[r, o, o']``: the opponent's move from ``o`` while the robot (at ``r``)
+    moves: away from it along each axis (``p_away / 2``; ``p_away / 4`` either way along an
+    axis where they agree), else it stays."""
+    n = xy.shape[0]
     opponent = np.zeros((n, n, n))
     ri, oi = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     opponent[ri, oi, oi] += 1.0 - p_away
@@ -113,18 +142,21 @@ def tag(
         for d, sign in ((plus, 1), (minus, -1)):
             prob = np.where(diff * sign > 0, p_away / 2, np.where(diff == 0, p_away / 4, 0.0))
             np.add.at(opponent, (ri, oi, neighbour[d][oi]), prob)
+    return opponent
 
-    def index(r: np.ndarray, o: np.ndarray) -> np.ndarray:
-        return r * m + o
 
+def _transitions(n: int, neighbour: np.ndarray, opponent: np.ndarray) -> list[sp.csr_array]:
+    """``T[a]``: the four moves (robot by ``neighbour``, opponent by ``opponent``), then
+    ``Catch`` (tags in the opponent's cell, nothing moves elsewhere); tagged states absorb."""
+    n_states = n * (n + 1)
+    ri, oi = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     live_r, live_o = ri.ravel(), oi.ravel()
-    live = index(live_r, live_o)
-    tag_states = index(np.arange(n), np.full(n, tagged))
-
+    live = _index(n, live_r, live_o)
+    tag_states = _index(n, np.arange(n), np.full(n, n))
     T = []
     for d in range(4):
         rows = np.repeat(live, n)
-        cols = index(np.repeat(neighbour[d][live_r], n), np.tile(np.arange(n), n * n))
+        cols = _index(n, np.repeat(neighbour[d][live_r], n), np.tile(np.arange(n), n * n))
         vals = opponent.reshape(-1)
         keep = vals > 0
         rows = np.concatenate([rows[keep], tag_states])
@@ -132,37 +164,21 @@ def tag(
         vals = np.concatenate([vals[keep], np.ones(n)])
         T.append(sp.csr_array((vals, (rows, cols)), shape=(n_states, n_states)))
     caught = live_r == live_o
-    catch_to = np.where(caught, index(live_r, np.full_like(live_r, tagged)), live)
+    catch_to = np.where(caught, _index(n, live_r, np.full_like(live_r, n)), live)
     rows = np.concatenate([live, tag_states])
     cols = np.concatenate([catch_to, tag_states])
     T.append(sp.csr_array((np.ones(n_states), (rows, cols)), shape=(n_states, n_states)))
+    return T
 
-    # observations: the robot's cell, or "yes" where a move ends in the opponent's cell
-    robot = np.repeat(np.arange(n), m)
-    opp = np.tile(np.arange(m), n)
+
+def _observations(n: int) -> np.ndarray:
+    """``Z[a, s', o]``: the robot's cell, or ``yes`` (index ``n``) where a move ends in the
+    opponent's cell."""
+    robot, opp = _robot_and_opponent(n)
+    n_states = robot.size
     Z = np.zeros((len(ACTIONS), n_states, n + 1))
     Z[:, np.arange(n_states), robot] = 1.0
     together = np.flatnonzero(robot == opp)
     Z[:4, together, robot[together]] = 0.0
     Z[:4, together, n] = 1.0
-
-    R = np.full((len(ACTIONS), n_states), r_step)
-    R[4] = np.where(opp == tagged, 0.0, np.where(robot == opp, r_tag, r_miss))
-
-    p0 = np.where(opp == tagged, 0.0, 1.0 / (n * n))
-
-    states = [f"r{r}_o{o}" if o < n else f"r{r}_tagged" for r in range(n) for o in range(m)]
-    observations = [f"o{i}" for i in range(n)] + ["yes"]
-    return POMDP.create(
-        states,
-        ACTIONS,
-        observations,
-        T,
-        Z,
-        R,
-        gamma,
-        p0,
-        regions={"tagged": tag_states.tolist()},
-        name="tag",
-        storage="sparse",
-    )
+    return Z
