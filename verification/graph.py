@@ -140,26 +140,9 @@ def render_bytes(graph: BeliefGraph, format: str = "svg", *, max_nodes: int = 20
             f"the belief graph has {g.n_nodes} nodes, more than max_nodes={max_nodes}: too "
             "large to lay out as a readable diagram. Write DOT (verification.graph.to_dot) or "
             "GraphML (to_graphml) instead and open it in a graph viewer, or raise max_nodes")
-    if not timeout > 0:
-        raise VerificationError(f"timeout must be positive, got {timeout}")
-    renderers = draw.available_renderers()
-    if not renderers:
-        raise VerificationError(
-            f"cannot render {fmt.upper()}: no Graphviz renderer is available (install "
-            "pygraphviz or a Graphviz `dot`), or write DOT text with to_dot instead")
-    src = to_dot(g, top_states=top_states)
-    failures = []
-    for backend in renderers:
-        try:
-            return draw.run_renderer(backend, src, fmt, timeout)
-        except TimeoutError:
-            raise VerificationError(
-                f"laying out the {g.n_nodes}-node belief graph took longer than {timeout:g} s "
-                "and was stopped; write DOT text instead (to_dot) or allow a larger timeout"
-            ) from None
-        except draw.RendererFailed as e:
-            failures.append(f"{backend}: {e}")
-    raise VerificationError(f"cannot render {fmt.upper()}: {'; '.join(failures)}")
+    return draw.render_source(to_dot(g, top_states=top_states), fmt, timeout=timeout,
+                              what=f"the {g.n_nodes}-node belief graph",
+                              error=VerificationError)
 
 
 def render(graph: BeliefGraph, path: str | os.PathLike[str], *, format: str | None = None,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as _st
 
-from toolkit.errors import IltlError
+from toolkit.errors import MonteCarloError
 
 __all__ = [
     "MonteCarloError",
@@ -36,10 +36,6 @@ __all__ = [
     "sprt_llr",
     "wilson",
 ]
-
-
-class MonteCarloError(IltlError, ValueError):
-    """A Monte Carlo setting out of range (confidence, precision, budget, horizon, ...)."""
 
 
 def check_confidence(confidence: Any) -> float:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from toolkit.errors import IltlError
+from toolkit.errors import StormError
 from toolkit.fileio import atomic_write_text
 from verification.mdp import FiniteMDP
 
@@ -31,10 +31,6 @@ __all__ = ["StormError", "storm_available", "storm_buchi", "to_drn", "write_drn"
 
 #: Precision of Storm's sound environment when exact arithmetic is not used.
 SOUND_PRECISION = "1/1000000000000"
-
-
-class StormError(IltlError, RuntimeError):
-    """stormpy is missing, or Storm rejected a model."""
 
 
 def _as_mdp(model: Any, frontier: str) -> FiniteMDP:
