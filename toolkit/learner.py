@@ -76,6 +76,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csg
 import scipy.sparse.linalg as spla
 
+from toolkit.checks import check_rng
 from toolkit.errors import ModelError
 from toolkit.learned import KEY_DECIMALS, MERGE_DECIMALS, TIE, LearnedPolicy, is_trivial
 from toolkit.pbvi import mdp_values
@@ -788,8 +789,7 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
         cfg = dataclasses.replace(config or LearnerConfig(), **options)
     except TypeError as e:
         raise ModelError(f"learn: {e}") from None
-    if not isinstance(rng, np.random.Generator):
-        raise ModelError("learn needs rng = numpy.random.Generator (e.g. default_rng(seed))")
+    check_rng(rng, ModelError)
     cfg = cfg.resolved(float(product.model.discount))
     emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
     if is_trivial(product) and cfg.mode == "model-based" and cfg.filter_model == "given" \

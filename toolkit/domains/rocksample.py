@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from toolkit.checks import check_rng
 from toolkit.domains._common import (
     Cell,
     check_cell,
@@ -149,12 +150,7 @@ def _rock_positions(
             raise ModelError(f"rock_positions has {len(rocks)} cells, expected k = {k}")
         return rocks
     if rng is not None:
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError(
-                f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), "
-                f"got {type(rng).__name__}"
-            )
-        flat = rng.choice(n * n, size=k, replace=False)
+        flat = check_rng(rng, ModelError).choice(n * n, size=k, replace=False)
         return tuple((int(c) // n, int(c) % n) for c in flat)
     if (n, k) in PRESETS:
         return PRESETS[(n, k)][0]
