@@ -109,6 +109,8 @@ def test_layers() -> None:
         assert "verification" not in _imports(p), p
     for p in (ROOT / "automata").rglob("*.py"):
         tree = ast.parse(p.read_text(encoding="utf-8"))
+        plain = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert not {m for m in plain if m.split(".")[0] in ("toolkit", "verification")}, p
         for n in ast.walk(tree):
             if isinstance(n, ast.ImportFrom) and n.module and n.module.startswith("toolkit"):
                 assert n.module in ("toolkit.errors", "toolkit.fileio", "toolkit.model"), (

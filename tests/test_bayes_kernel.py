@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gc
 import tracemalloc
+import weakref
 
 import numpy as np
 import pytest
@@ -176,9 +177,11 @@ def test_structural_support_survives_underflow() -> None:
     assert u2.observations.tolist() == [0, 1]
     for k in range(2):
         assert u2.cols[u2.ptr[k]:u2.ptr[k + 1]].tolist() == [0, 1]
-    # The same through the exact verifier's view of the product.
+    # Product.successors returns dense beliefs without supports: it keeps the value instead.
     ps = product(m, translate("true")).successors(np.array([1.0 - 1e-306, 1e-306]), 0, 0)
-    assert ps.beliefs[0].tolist() == [1.0, 0.0]
+    assert ps.beliefs[0][0] == 1.0 and 0 < ps.beliefs[0][1] < 1e-300
+    kept = sparse_successors(B, act, flush=False)
+    assert kept.cols.tolist() == u.cols.tolist() and (kept.vals[u.vals == 0] > 0).all()
 
 
 def test_zero_probability_observations() -> None:
@@ -235,10 +238,11 @@ def test_rows_select_and_group() -> None:
 def test_bayes_actions_are_cached_per_model() -> None:
     m = _two_state(0.5)
     assert bayes_actions(m) is bayes_actions(m)
-    n = len(belief._KERNELS)
+    key = weakref.ref(m)
+    assert key() in belief._KERNELS
     del m
     gc.collect()
-    assert len(belief._KERNELS) == n - 1
+    assert key() is None  # nothing but the model kept it: the cache holds it weakly
 
 
 def test_a_large_sparse_T_is_never_dense() -> None:
@@ -289,13 +293,13 @@ def _same_without_private_kernels(model: POMDP, B: sp.csr_array) -> None:
 def test_the_fallback_test_reaches_the_sparse_products(monkeypatch: pytest.MonkeyPatch) -> None:
     """The comparison above is not vacuous: on a sparse model both paths multiply sparsely."""
     rng = np.random.default_rng(3)
-    S, O = 30, 4
+    S, n_obs = 30, 4
     T = [sp.csr_array(sp.random_array((S, S), density=0.1, rng=rng) + sp.eye_array(S))
          for _ in range(2)]
     T = [sp.csr_array(t / t.sum(axis=1)[:, None]) for t in T]
-    Z = rng.random((2, S, O))
+    Z = rng.random((2, S, n_obs))
     Z /= Z.sum(axis=2, keepdims=True)
-    model = POMDP.create([f"s{i}" for i in range(S)], ["a", "b"], [f"o{i}" for i in range(O)],
+    model = POMDP.create([f"s{i}" for i in range(S)], ["a", "b"], [f"o{i}" for i in range(n_obs)],
                          T=T, Z=Z, R=np.zeros((2, S)), discount=0.9)
     B = sp.csr_array(rng.random((5, S)) * (rng.random((5, S)) < 0.3))
     B = sp.csr_array(B / B.sum(axis=1)[:, None])
@@ -304,3 +308,34 @@ def test_the_fallback_test_reaches_the_sparse_products(monkeypatch: pytest.Monke
     monkeypatch.setattr(belief, "_matmul", lambda *a: calls.append(belief._st) or real(*a))
     _same_without_private_kernels(model, B)
     assert any(c is None for c in calls) and any(c is not None for c in calls)
+
+
+def test_product_successors_keep_subnormal_values() -> None:
+    """A dense belief's support is its nonzero entries: Product.successors must not flush a
+    subnormal value to 0, or ``b[s] > 0`` would read false for a state still possible."""
+    from automata import parse
+    from toolkit.domains import tiger
+
+    m = tiger()
+    P = product(m, translate(parse("G (b[tiger-right] > 0)")))
+    b = np.array([1 - 1e-306, 1e-306])
+    s = P.successors(b, 0, m.action_index("listen"))
+    assert (s.beliefs[:, 1] > 0).all() and (s.beliefs[:, 1] < 1e-300).all()
+    assert (P.letters(s.beliefs) == P.letters(b[None, :])[0]).all()
+
+
+def test_the_dense_path_adds_in_the_models_memory_order() -> None:
+    """The grid world stores Z with strides; the kernel's dense products must add in the
+    model's own layout (bit for bit the products on the stored arrays), so that explored
+    graphs do not depend on a copy made here."""
+    from toolkit.domains import gridworld
+
+    m = gridworld()
+    assert not m.Z[0].flags.c_contiguous  # the case this test is about
+    rng = np.random.default_rng(5)
+    for size in (1, 1, 1, 20):  # a single belief takes another BLAS routine than a batch
+        B = rng.dirichlet(np.ones(m.n_states), size=size)
+        for a in range(m.n_actions):
+            u = sparse_successors(B, BayesAction(m.T[a], m.Z[a]))
+            joint = (B @ m.T[a]) @ m.Z[a]  # the products as the model stores them
+            np.testing.assert_array_equal(u.probabilities, joint[u.row, u.observations])

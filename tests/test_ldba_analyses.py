@@ -21,7 +21,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_hoa import lassos
 
@@ -226,7 +226,9 @@ def test_analyses_of_random_automata_that_are_not_ldbas(aut):
 @given(ldbas())
 def test_dead_and_universal_states_decide_every_word(aut):
     # From a dead state no lasso word is accepted, from a universal one every word is.
-    for q in aut.dead_states() | aut.universal_states:
+    decided = aut.dead_states() | aut.universal_states
+    assume(decided)  # hypothesis fails the test if it cannot find such automata
+    for q in decided:
         start = dataclasses.replace(aut, initial=q)
         for prefix, loop in lassos(1 << aut.n_aps, max_prefix=2, max_loop=2):
             assert start.accepts(prefix, loop) == (q in aut.universal_states)

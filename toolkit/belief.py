@@ -99,7 +99,9 @@ class BayesAction:
 
     def __init__(self, T: Any, Z: Any) -> None:
         self.T = T
-        self.Z = np.ascontiguousarray(Z, dtype=float)
+        # As stored (not made contiguous): the dense products then add in the model's own
+        # memory order, so results do not depend on how Z is laid out here.
+        self.Z = np.asarray(Z, dtype=float)
         self.n_states, self.n_observations = self.Z.shape
         self.dense_T = not sp.issparse(T)
 
@@ -193,7 +195,7 @@ class SparseSuccessors(NamedTuple):
 
 
 def sparse_successors(beliefs: Any, action: BayesAction, rows: Sequence[int] | None = None, *,
-                      dense: np.ndarray | None = None) -> SparseSuccessors:
+                      dense: np.ndarray | None = None, flush: bool = True) -> SparseSuccessors:
     """The Bayes updates (eq. "belief update") of ``beliefs[rows]`` under one action, for
     every observation of positive probability at once, with structural supports (module
     docstring).
@@ -203,6 +205,9 @@ def sparse_successors(beliefs: Any, action: BayesAction, rows: Sequence[int] | N
     (sorted indices), or a dense array (support: the nonzero entries). ``rows`` are distinct
     row indices (default: all rows). ``dense``, if given, is the same batch as a dense array:
     with a dense ``T`` it lets a batch that cannot underflow take dense matrix products.
+    ``flush=False`` keeps values below the smallest normal double as computed (for callers
+    that return dense beliefs without their structural supports, where a flushed value would
+    read as outside the support).
     """
     if sp.issparse(beliefs) or isinstance(beliefs, tuple):
         B, D = _csr(beliefs, action.n_states), dense
@@ -218,7 +223,7 @@ def sparse_successors(beliefs: Any, action: BayesAction, rows: Sequence[int] | N
     risky = bool(Br.vals.size) and float(Br.vals.min()) < action.floor
     if D is not None and action.dense_T and not risky:
         return _dense_successors(D if everything else D[idx], action, idx)
-    return _sparse_successors(Br, action, idx, risky)
+    return _sparse_successors(Br, action, idx, risky, flush)
 
 
 def _csr(B: Any, n_states: int) -> _Csr:
@@ -273,8 +278,8 @@ def _dense_successors(B: np.ndarray, act: BayesAction, idx: np.ndarray) -> Spars
                             np.zeros(0, dtype=np.int64))
 
 
-def _sparse_successors(Br: _Csr, act: BayesAction, idx: np.ndarray, risky: bool
-                       ) -> SparseSuccessors:
+def _sparse_successors(Br: _Csr, act: BayesAction, idx: np.ndarray, risky: bool,
+                       flush: bool = True) -> SparseSuccessors:
     """The kernel on csr beliefs ``Br`` (rows ``idx`` of the input). ``risky``: some value may
     underflow, so the support is propagated structurally and tiny values are flushed."""
     n, n_obs = Br.ptr.size - 1, act.n_observations
@@ -314,7 +319,7 @@ def _sparse_successors(Br: _Csr, act: BayesAction, idx: np.ndarray, risky: bool
         first[:1] = True
         np.not_equal(gid[1:], gid[:-1], out=first[1:])
     vals = ev / p[gid]
-    if risky:
+    if risky and flush:
         vals = _flush(vals, gid, p.size)
     ptr = np.append(np.flatnonzero(first), gid.size)
     start = np.searchsorted(grow, np.arange(n + 1))

@@ -193,9 +193,10 @@ class Product:
         The Bayes updates are :func:`toolkit.belief.sparse_successors` on a batch of one
         (eq. "belief update"): only the states in the support of the predicted belief are
         touched, so this is fast on large sparse models (Tag, RockSample). Beliefs are exact
-        Bayes updates in floating point, values below the smallest normal double flushed to
-        0 (as the exact verifier has them); nothing is merged here. An observation whose
-        probability underflows to 0 is left out.
+        Bayes updates in floating point, subnormal values kept (a dense belief's support is
+        its nonzero entries, so a flushed value would change a label such as ``b[s] > 0``);
+        nothing is merged here. An observation whose probability underflows to 0 is left
+        out.
         """
         model = self.model
         a = int(action)
@@ -213,7 +214,7 @@ class Product:
         if a < 0:
             raise ProductError(f"action {a} out of range 0..{self.n_actions - 1}")
         q_next = int(self.automaton_step(q, b[None, :])[0]) if q != SINK else SINK
-        u = sparse_successors(b[None, :], bayes_actions(model)[a])
+        u = sparse_successors(b[None, :], bayes_actions(model)[a], flush=False)
         n = u.observations.size
         beliefs = np.zeros((n, model.n_states))
         beliefs[np.repeat(np.arange(n), np.diff(u.ptr)), u.cols] = u.vals

@@ -73,11 +73,30 @@ def grid_product():
     return product(grid_model(), translate(PAPER))
 
 
-# -- the batched Bayes update equals the product's successors -------------------------------------
+# -- the batched Bayes update equals a dense reference ---------------------------------------------
+
+
+def _reference_successors(prod, b: np.ndarray, q: int, a: int):
+    """The Bayes successors of ``(b, q)`` by dense textbook arithmetic, independent of the
+    kernel in toolkit.belief that both the exploration and Product.successors use."""
+    from toolkit.product import ProductSuccessors
+
+    model = prod.model
+    if a >= model.n_actions:  # an epsilon-move: no Bayes update
+        return prod.successors(b, q, a)
+    T = model.T[a].toarray() if sp.issparse(model.T[a]) else np.asarray(model.T[a])
+    Z = np.asarray(model.Z[a])
+    pred = np.einsum("s,st->t", b, T)
+    joint = pred[:, None] * Z  # (S, O)
+    p = joint.sum(axis=0)
+    obs = np.flatnonzero(p > 0)
+    q_next = int(prod.automaton_step(q, b[None, :])[0]) if q != SINK else SINK
+    return ProductSuccessors(p[obs] / p[obs].sum(), (joint[:, obs] / p[obs]).T,
+                             np.full(obs.size, q_next, dtype=np.int64), obs.astype(np.int64))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_batched_bayes_update_equals_product_successors(seed: int) -> None:
+def test_batched_bayes_update_equals_the_dense_reference(seed: int) -> None:
     rng = np.random.default_rng(seed)
     models = [random_model(rng, 6, 3, 4, zeros=0.5), tiger(), tag()]
     for model in models:
@@ -91,7 +110,7 @@ def test_batched_bayes_update_equals_product_successors(seed: int) -> None:
             ptr, cols, vals, _, where, probs, obs = _bayes(Bin, list(range(5)), model.T[a],
                                                            model.Z[a], 1e-12)
             for r in range(5):
-                ref = prod.successors(B[r], prod.initial_state, a)
+                ref = _reference_successors(prod, B[r], prod.initial_state, a)
                 lo, hi = where[r]
                 assert obs[lo:hi].tolist() == ref.observations.tolist()
                 np.testing.assert_allclose(probs[lo:hi], ref.probabilities, rtol=1e-13)
@@ -111,7 +130,7 @@ def _check_edges_against_successors(graph) -> None:
         sel = np.flatnonzero(graph.choice == c)
         i = int(graph.src[sel[0]])
         a = int(graph.choice_actions[c])
-        ref = prod.successors(graph.belief(i), int(graph.automaton_states[i]), a)
+        ref = _reference_successors(prod, graph.belief(i), int(graph.automaton_states[i]), a)
         assert graph.observation[sel].tolist() == ref.observations.tolist()
         np.testing.assert_allclose(graph.prob[sel], ref.probabilities, rtol=1e-12)
         for k, j in enumerate(graph.dst[sel]):
