@@ -44,6 +44,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from toolkit.belief import bayes_actions, update_rows
 from toolkit.errors import ModelError
 from toolkit.model import POMDP
 from toolkit.policy import AlphaVectorPolicy, Controller, PolicyError
@@ -606,8 +607,6 @@ class _Execution:
                 q2 = int(self.product.automaton_step(q, b[None, :])[0])
             # The filter's Bayes update (toolkit.belief's kernel, one observation; a sparse
             # T stays sparse); an impossible observation keeps the belief.
-            from toolkit.belief import bayes_actions, update_rows
-
             upd = update_rows(bayes_actions(self.filter)[a], b, a, o)
             b2 = upd.beliefs if upd.probabilities > 0 else b
             out = self.moved[key] = (q2, self.key(b2))
