@@ -611,7 +611,8 @@ def test_gridworld_rejects_bad_parameters(kwargs: dict[str, object], param: str)
 
 
 def test_registry_constructors_work_without_arguments() -> None:
-    assert set(DOMAINS) == {"tiger", "rocksample", "tag", "gridworld", "gridworld-exits"}
+    assert set(DOMAINS) == {"tiger", "rocksample", "tag", "gridworld", "gridworld-exits",
+                            "reachavoid", "patrol", "rocksample-safe", "tag-safe", "localise"}
     for name, make in DOMAINS.items():
         model = make()
         assert isinstance(model, POMDP), name

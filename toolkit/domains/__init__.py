@@ -8,6 +8,11 @@
 * :func:`gridworld`, :func:`exact_landmark_gridworld`, :func:`exits_gridworld` -- a noisy grid
   with ``hazard`` and ``goal`` regions for belief constraints (the last one, where hazard and
   goal end the task, is the demo's).
+* The benchmark suite, each domain with a hand-written reference policy: :func:`reachavoid`
+  (a slippery reach-avoid grid with poor observations), :func:`patrol` (visit ``A`` and ``B``
+  in turn, never near the hazard in belief), :func:`rocksample_safe` and :func:`tag_safe`
+  (RockSample and Tag with the action rules "sample only a rock believed good", "tag only an
+  opponent believed here" made regions by :func:`flag_actions`), :func:`localise`.
 
 :data:`DOMAINS` maps a domain's name to its constructor (all arguments have defaults), for
 ``iltl domain NAME``.
@@ -18,7 +23,12 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from toolkit.domains.gridworld import exact_landmark_gridworld, exits_gridworld, gridworld
+from toolkit.domains.localise import localise
+from toolkit.domains.monitor import flag_actions
+from toolkit.domains.patrol import patrol
+from toolkit.domains.reachavoid import reachavoid
 from toolkit.domains.rocksample import rocksample
+from toolkit.domains.suite import rocksample_safe, tag_safe
 from toolkit.domains.tag import tag
 from toolkit.domains.tiger import tiger
 from toolkit.model import POMDP
@@ -30,14 +40,25 @@ DOMAINS: dict[str, Callable[..., POMDP]] = {
     "tag": tag,
     "gridworld": gridworld,
     "gridworld-exits": exits_gridworld,
+    "reachavoid": reachavoid,
+    "patrol": patrol,
+    "rocksample-safe": rocksample_safe,
+    "tag-safe": tag_safe,
+    "localise": localise,
 }
 
 __all__ = [
     "DOMAINS",
     "exact_landmark_gridworld",
     "exits_gridworld",
+    "flag_actions",
     "gridworld",
+    "localise",
+    "patrol",
+    "reachavoid",
     "rocksample",
+    "rocksample_safe",
     "tag",
+    "tag_safe",
     "tiger",
 ]

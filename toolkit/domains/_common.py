@@ -110,3 +110,19 @@ def check_cells(
             raise ModelError(f"{name}: cell {cell} is listed twice")
         out.append(cell)
     return tuple(out)
+
+
+def grid_moves(width: int, height: int,
+               moves: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """For a ``width x height`` grid (cell ``y * width + x``): ``target[a, c]``, the cell that
+    move ``moves[a] = (dx, dy)`` leads to from ``c`` (``c`` itself where the boundary blocks
+    it), and ``inside[a, c]``, whether that move stays inside the grid."""
+    idx = np.arange(width * height)
+    x, y = idx % width, idx // width
+    target, inside = [], []
+    for dx, dy in moves:
+        xp, yp = x + dx, y + dy
+        ok = (xp >= 0) & (xp < width) & (yp >= 0) & (yp < height)
+        target.append(np.where(ok, yp * width + xp, idx))
+        inside.append(ok)
+    return np.array(target), np.array(inside)
