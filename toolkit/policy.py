@@ -161,7 +161,8 @@ class Controller:
     after product action ``a`` and observation ``o`` (``o = -1`` after an epsilon-action).
     When ``epsilon_by_verifier`` is true, ``act`` returns model actions only and the
     verifier treats the epsilon-moves as its own choice (the ``"optimal"`` rule).
-    ``act_batch(B, Q, M)``, when present, does the same for many runs at once.
+    ``act_batch(B, Q)``, when present, does the same for many runs at once (memoryless
+    policies); ``act_batch_memory(B, Q, memories)`` for policies with memory.
     """
 
     product: Product
@@ -171,6 +172,7 @@ class Controller:
     epsilon_by_verifier: bool = False
     _batch: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     description: str = ""
+    _batch_memory: Callable[[np.ndarray, np.ndarray, list[Hashable]], Any] | None = None
 
     def act(self, b: np.ndarray, q: int, memory: Hashable = None) -> int:
         return self.product.resolve(self._act(b, q, memory), q)
@@ -186,6 +188,18 @@ class Controller:
     def vectorised(self) -> bool:
         """Whether :meth:`act_batch` is available (memoryless policies with a batch form)."""
         return self._batch is not None and self._next is None
+
+    def act_batch_memory(self, B: np.ndarray, Q: np.ndarray,
+                         memories: list[Hashable]) -> np.ndarray:
+        """Product actions for many ``(b, q, memory)`` at once: the controller's batch form
+        where it has one (a learned policy's lookahead is batched), else one by one."""
+        if self._batch_memory is None:
+            return np.array([self.act(b, int(q), m) for b, q, m in zip(B, Q, memories,
+                                                                       strict=True)],
+                            dtype=np.int64)
+        acts = self._batch_memory(np.atleast_2d(B), np.asarray(Q), memories)
+        return np.array([self.product.resolve(a, int(q)) for a, q in zip(acts, Q, strict=True)],
+                        dtype=np.int64)
 
     def act_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """Model actions for many product states at once (memoryless vectorised policies)."""

@@ -158,6 +158,9 @@ class Acting(Protocol):
 
     def act_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray: ...
 
+    def act_batch_memory(self, B: np.ndarray, Q: np.ndarray,
+                         memories: list[Hashable]) -> np.ndarray: ...
+
 
 @dataclass(frozen=True, eq=False)
 class _BeliefActs:
@@ -186,6 +189,11 @@ class _BeliefActs:
     def act_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
         assert self.batch is not None
         return np.asarray(self.batch(np.atleast_2d(B)), dtype=np.int64)
+
+    def act_batch_memory(self, B: np.ndarray, Q: np.ndarray,
+                         memories: list[Hashable]) -> np.ndarray:
+        return np.array([self.act(b, int(q)) for b, q in zip(B, Q, strict=True)],
+                        dtype=np.int64)
 
 
 def _belief_acts(model: POMDP, policy: Any) -> _BeliefActs:
@@ -345,8 +353,10 @@ class Runs:
             return _check_actions(c.act_batch(B, q), B.shape[0], loop.limit)
         sel = range(len(self.idx)) if rows is None else rows
         mem = self.mem
-        out = [c.act(self.B[i], int(qi), None if mem is None else mem[i])
-               for i, qi in zip(sel, q, strict=True)]
+        if mem is not None:
+            acts = c.act_batch_memory(B, q, [mem[i] for i in sel])
+            return _check_actions(np.asarray(acts, dtype=np.int64), B.shape[0], loop.limit)
+        out = [c.act(self.B[i], int(qi), None) for i, qi in zip(sel, q, strict=True)]
         return _check_actions(np.array(out, dtype=np.int64), B.shape[0], loop.limit)
 
     def epsilon_memory(self, rows: np.ndarray, acts: np.ndarray) -> None:

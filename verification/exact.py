@@ -62,18 +62,26 @@ Decided nodes
     no run is accepting, are one node with ``q = -1`` (:data:`~toolkit.product.SINK`); all
     whose automaton state accepts every word are one node with ``q = -2`` (:data:`ACCEPT`),
     see :func:`automaton_verdicts`. Neither is expanded, and both are exact, not frontier.
+
+Exploration order (``order``, default ``"probability"``)
+    Which pending nodes a budget spends itself on: ``"probability"`` expands next those with
+    the largest probability of the paths found so far from the root (a heap, in batches);
+    ``"breadth"`` those found first (a FIFO). The bounds are sound in either order; where the
+    graph is wide and does not close, most probable first leaves less probability on the
+    frontier. A node's depth, and so ``max_depth``, is its shortest path in either order.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import heapq
 import math
 import sys
 import time
 from collections import deque
 from collections.abc import Callable, Hashable
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -93,10 +101,12 @@ from verification.result import VerificationResult
 
 __all__ = [
     "BeliefGraph",
+    "DEFAULT_ORDER",
     "DEFAULT_TOLERANCE",
     "ExplorationProgress",
     "ACCEPT",
     "GraphBounds",
+    "ORDERS",
     "VerificationError",
     "automaton_verdicts",
     "explore",
@@ -164,8 +174,9 @@ def progress_reporter(progress: ProgressArg) -> Callable[[ExplorationProgress, b
 class BeliefGraph:
     """The finite part of the product belief MDP that an exploration reached.
 
-    Node ``i`` is ``(beliefs[i], automaton_states[i], memories[i])`` found at BFS depth
-    ``depths[i]``; node 0 is the initial node ``(p0, q0, memory0)``. ``beliefs`` is a sparse
+    Node ``i`` is ``(beliefs[i], automaton_states[i], memories[i])`` at depth ``depths[i]``
+    (its shortest path from the root in the explored graph, whatever the exploration
+    order); node 0 is the initial node ``(p0, q0, memory0)``. ``beliefs`` is a sparse
     ``(N, S)`` csr_array (use :meth:`belief` for one dense row). The choices of an expanded
     node ``i`` are ``choice_start[i] : choice_start[i + 1]``, each with its product action in
     ``choice_actions``; frontier nodes and the decided nodes (``q = -1``: rejecting, ``q = -2``:
@@ -554,9 +565,7 @@ def _policy_actions(controller: Controller, B: np.ndarray, Q: np.ndarray,
                 raise PolicyError(f"the policy chose action {int(acts[bad][0])}, but the model "
                                   f"has actions 0..{A - 1}: a policy for another model?")
             return acts
-        return np.array([controller.act(b, int(q), m) for b, q, m in zip(B, Q, mems,
-                                                                        strict=True)],
-                        dtype=np.int64)
+        return controller.act_batch_memory(B, Q, mems)
     except IltlError:
         raise
     except Exception as e:
@@ -591,6 +600,196 @@ class _Context:
         self.next_memory = ctl.next_memory if ctl is not None and ctl.has_memory else None
 
 
+# -- exploration orders ---------------------------------------------------------------------------
+
+#: The exploration orders (:func:`explore`'s ``order``): ``"breadth"`` expands the pending nodes
+#: first found first; ``"probability"`` the pending nodes most likely to be reached first.
+ORDERS = ("breadth", "probability")
+
+#: The default exploration order.
+DEFAULT_ORDER = "probability"
+
+
+def _check_order(order: Any) -> str:
+    if not isinstance(order, str) or order not in ORDERS:
+        raise VerificationError(f"order must be one of {', '.join(map(repr, ORDERS))}, got "
+                                f"{order!r}")
+    return order
+
+
+class _Pending(Protocol):
+    """The nodes waiting to be expanded, in the order of an exploration. ``passed_over``
+    counts the nodes left unexpanded (frontier) because they are at ``max_depth``."""
+
+    passed_over: int
+
+    def __len__(self) -> int: ...
+
+    def take(self) -> list[int]:
+        """The next batch: at most ``_BATCH`` nodes, passing over those at ``max_depth``."""
+
+    def put_back(self, nodes: list[int]) -> None:
+        """Taken nodes that were not expanded after all."""
+
+    def expanded(self, i: int, created: list[int], dst: list[int], start: int,
+                 plan: list[_Plan]) -> None:
+        """Node ``i`` was expanded: its new nodes are ``created`` and its edges are
+        ``dst[start:]``, choice by choice as in ``plan``."""
+
+
+class _BreadthFirst:
+    """Breadth-first: a FIFO of the nodes in the order they were found. A node's depth is the
+    length of the path that found it, which is then the shortest one."""
+
+    def __init__(self, store: _Store, max_depth: int | None, root: bool) -> None:
+        self.store, self.max_depth = store, max_depth
+        self.queue: deque[int] = deque([0] if root else [])
+        self.passed_over = 0
+
+    def __len__(self) -> int:
+        return len(self.queue)
+
+    def take(self) -> list[int]:
+        queue, depth, max_depth = self.queue, self.store.depth, self.max_depth
+        batch: list[int] = []
+        while queue and len(batch) < _BATCH:
+            if max_depth is not None and depth[queue[0]] >= max_depth:
+                queue.popleft()  # stays unexpanded: a frontier node
+                self.passed_over += 1
+                continue
+            batch.append(queue.popleft())
+        return batch
+
+    def put_back(self, nodes: list[int]) -> None:
+        self.queue.extendleft(reversed(nodes))
+
+    def expanded(self, i: int, created: list[int], dst: list[int], start: int,
+                 plan: list[_Plan]) -> None:
+        q = self.store.q
+        self.queue.extend(n for n in created if q[n] >= 0)
+
+
+# States of a node in a most-probable-first exploration.
+_QUEUED, _TAKEN, _EXPANDED, _TOO_DEEP, _DECIDED = range(5)
+
+
+class _MostProbableFirst:
+    """Most probable first: a heap of the pending nodes by their reach probability.
+
+    A node's reach is the probability of the paths found so far from the root to it: the sum,
+    over its parents expanded so far, of the parent's reach (when it was expanded) times the
+    probability of the step, :func:`_step_probabilities` (a node with several choices, in an
+    MDP, gives each an equal share). Probability that reaches a node after its expansion is
+    not passed on. Kept as logarithms, so that deep paths do not underflow; ties go to the
+    node found first. A node's depth is its shortest path found so far: a shorter path to an
+    expanded node shortens its descendants', and one to a node passed over at ``max_depth``
+    queues it again, so ``max_depth`` means what it means breadth-first."""
+
+    def __init__(self, store: _Store, max_depth: int | None, root: bool) -> None:
+        self.store, self.max_depth = store, max_depth
+        self.log_reach = [0.0]
+        self.state = bytearray([_QUEUED if root else _DECIDED])
+        self.heap: list[tuple[float, int]] = [(-0.0, 0)] if root else []
+        self.queued = int(root)
+        self.passed_over = 0
+        self.dst: list[int] = []  # the exploration's edge targets ...
+        self.spans: dict[int, tuple[int, int]] = {}  # ... and those of each expanded node
+
+    def __len__(self) -> int:
+        return self.queued
+
+    def take(self) -> list[int]:
+        heap, state, log_reach = self.heap, self.state, self.log_reach
+        depth, max_depth = self.store.depth, self.max_depth
+        batch: list[int] = []
+        while heap and len(batch) < _BATCH:
+            key, i = heapq.heappop(heap)
+            if state[i] != _QUEUED or -key != log_reach[i]:
+                continue  # taken already, or found again with a larger probability
+            self.queued -= 1
+            if max_depth is not None and depth[i] >= max_depth:
+                state[i] = _TOO_DEEP  # unexpanded unless a shorter path turns up
+                self.passed_over += 1
+                continue
+            state[i] = _TAKEN
+            batch.append(i)
+        return batch
+
+    def put_back(self, nodes: list[int]) -> None:
+        for i in nodes:
+            self.state[i] = _QUEUED
+            self.queued += 1
+            heapq.heappush(self.heap, (-self.log_reach[i], i))
+
+    def expanded(self, i: int, created: list[int], dst: list[int], start: int,
+                 plan: list[_Plan]) -> None:
+        store, state, log_reach, heap = self.store, self.state, self.log_reach, self.heap
+        first_new = len(log_reach)
+        log_reach.extend([-math.inf] * len(created))
+        q = store.q
+        for n in created:
+            live = q[n] >= 0
+            state.append(_QUEUED if live else _DECIDED)
+            self.queued += live
+        state[i] = _EXPANDED
+        self.dst = dst
+        self.spans[i] = (start, len(dst))
+        here, d, depth = log_reach[i], store.depth[i] + 1, store.depth
+        for t, p in _step_probabilities(dst, start, plan).items():
+            if depth[t] > d:
+                self._shorter(t, d)
+            if state[t] == _QUEUED or state[t] == _TOO_DEEP:
+                old = log_reach[t]
+                r = _log_add(old, here + math.log(p)) if p > 0 else old
+                if r > old or t >= first_new:
+                    log_reach[t] = r
+                    if state[t] == _QUEUED:
+                        heapq.heappush(heap, (-r, t))
+
+    def _shorter(self, t: int, d: int) -> None:
+        """A path of length ``d`` to node ``t`` was found: lower the depths it and the
+        expanded nodes below it get from it, and queue the nodes passed over at ``max_depth``
+        that are no longer that deep."""
+        depth, state = self.store.depth, self.state
+        todo = deque([(t, d)])
+        while todo:
+            n, dn = todo.popleft()
+            if depth[n] <= dn:
+                continue
+            depth[n] = dn
+            if state[n] == _EXPANDED:
+                lo, hi = self.spans[n]
+                todo.extend((m, dn + 1) for m in self.dst[lo:hi])
+            elif state[n] == _TOO_DEEP and self.max_depth is not None and dn < self.max_depth:
+                state[n] = _QUEUED
+                self.queued += 1
+                self.passed_over -= 1
+                heapq.heappush(self.heap, (-self.log_reach[n], n))
+
+
+def _step_probabilities(dst: list[int], start: int, plan: list[_Plan]) -> dict[int, float]:
+    """For each successor node of an expansion (edges ``dst[start:]``, choice by choice as in
+    ``plan``), the probability of going there in one step when the node takes one of its
+    choices uniformly at random (a chain node has one choice: the policy's)."""
+    out: dict[int, float] = {}
+    k = start
+    share = 1.0 / len(plan)
+    for _, probs, tg, _ in plan:
+        for t, p in zip(dst[k:k + len(tg)], probs.tolist(), strict=True):
+            out[t] = out.get(t, 0.0) + share * p
+        k += len(tg)
+    return out
+
+
+def _log_add(a: float, b: float) -> float:
+    """``log(exp(a) + exp(b))``, without leaving the double range."""
+    if a < b:
+        a, b = b, a
+    if b == -math.inf:
+        return a
+    return a + math.log1p(math.exp(b - a))
+
+
 def _explore(
     product: Product,
     controller: Controller | None,
@@ -600,10 +799,12 @@ def _explore(
     max_depth: int | None,
     max_seconds: float | None,
     progress: ProgressArg,
+    order: str,
 ) -> BeliefGraph:
     t0 = time.perf_counter()
     tol, max_nodes, max_depth, max_seconds = _check_budgets(tolerance, max_nodes, max_depth,
                                                             max_seconds)
+    order = _check_order(order)
     report = progress_reporter(progress)
     model = product.model
     # Automaton states whose verdict does not depend on the word: their nodes are decided.
@@ -623,33 +824,30 @@ def _explore(
               q0m, m0, 0)
     if q0m < 0:
         store.special[q0m] = 0
-    pending: deque[int] = deque([0] if q0m >= 0 else [])
+    pending: _Pending = (_BreadthFirst if order == "breadth" else _MostProbableFirst)(
+        store, max_depth, q0m >= 0)
     stopped: str | None = None
     depth_seen = 0
     while pending:
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             stopped = "max_seconds"
             break
-        batch: list[int] = []
-        while pending and len(batch) < _BATCH:
-            if max_depth is not None and store.depth[pending[0]] >= max_depth:
-                pending.popleft()  # stays unexpanded: a frontier node
-                stopped = "max_depth"
-                continue
-            batch.append(pending.popleft())
+        batch = pending.take()
         if not batch:
             break
-        depth_seen = max(depth_seen, store.depth[batch[-1]])
+        depth_seen = max(depth_seen, max(store.depth[i] for i in batch))
         full = _expand_batch(ctx, batch, pending, max_nodes)
         report(ExplorationProgress(len(store), len(ctx.done), len(pending), depth_seen,
                                    time.perf_counter() - t0), False)
         if full:
             stopped = "max_nodes"
             break
+    if stopped is None and pending.passed_over:
+        stopped = "max_depth"
     return _assemble(ctx, stopped, depth_seen, t0, report)
 
 
-def _expand_batch(ctx: _Context, batch: list[int], pending: deque[int], max_nodes: int) -> bool:
+def _expand_batch(ctx: _Context, batch: list[int], pending: _Pending, max_nodes: int) -> bool:
     """Expand the nodes of ``batch`` (one vectorised Bayes update per action); True when the
     node budget stopped it (the rest of the batch goes back to ``pending``)."""
     store, product = ctx.store, ctx.product
@@ -680,7 +878,7 @@ def _expand_batch(ctx: _Context, batch: list[int], pending: deque[int], max_node
         plan, cand = _plan_node(ctx, upd, letters_of, r, i, q_next[r], mems[r], acts_per[r])
         if len(store) + len(cand) > max_nodes:
             store.merged, store.largest = saved
-            pending.extendleft(reversed(batch[r:]))  # unexpanded: frontier
+            pending.put_back(batch[r:])  # unexpanded: frontier
             return True
         _commit(ctx, pending, letters_of, i, plan, cand)
     return False
@@ -779,9 +977,10 @@ def _plan_node(ctx: _Context, upd: dict[int, _Updates], letters_of: _SuccessorLe
     return plan, cand
 
 
-def _commit(ctx: _Context, pending: deque[int], letters_of: _SuccessorLetters, i: int,
+def _commit(ctx: _Context, pending: _Pending, letters_of: _SuccessorLetters, i: int,
             plan: list[_Plan], cand: list[_Candidate]) -> None:
-    """Create the new nodes of node ``i``'s expansion and record its choices and edges."""
+    """Create the new nodes of node ``i``'s expansion, record its choices and edges, and tell
+    ``pending`` (the new nodes to expand, and the edges, for its order)."""
     store = ctx.store
     d = store.depth[i] + 1
     created = []
@@ -789,15 +988,14 @@ def _commit(ctx: _Context, pending: deque[int], letters_of: _SuccessorLetters, i
         nid = store.add(key, code, bi, bv, qq, mm, d)
         if qq < 0:
             store.special[qq] = nid
-        else:
-            pending.append(nid)
-            if src[0] < 0 or letters_of.done:  # else no successor letter is known yet
-                letter = letters_of.known(src)
-                if letter is not None:
-                    store.letters[nid] = letter
+        elif src[0] < 0 or letters_of.done:  # else no successor letter is known yet
+            letter = letters_of.known(src)
+            if letter is not None:
+                store.letters[nid] = letter
         created.append(nid)
     ctx.done.append(i)
     nodes, acts, dst, choice = ctx.choice_node, ctx.choice_act, ctx.e_dst, ctx.e_choice
+    start = len(dst)
     for a, probs, tg, obs in plan:
         c = len(nodes)
         nodes.append(i)
@@ -806,6 +1004,7 @@ def _commit(ctx: _Context, pending: deque[int], letters_of: _SuccessorLetters, i
         choice.extend([c] * len(tg))
         ctx.e_prob.append(probs)
         ctx.e_obs.append(obs)
+    pending.expanded(i, created, dst, start, plan)
 
 
 def _assemble(ctx: _Context, stopped: str | None, depth_seen: int, t0: float,
@@ -821,8 +1020,8 @@ def _assemble(ctx: _Context, stopped: str | None, depth_seen: int, t0: float,
         stopped = None
     elif stopped is None:
         stopped = "underflow"  # only nodes whose successors floating point cannot compute
-    # Choices grouped by node, in the order they were made (node ids grow along the BFS, but
-    # a batch's expansions interleave, so sort stably by node).
+    # Choices grouped by node, in the order they were made (a batch's expansions interleave,
+    # and most probable first expands nodes out of id order, so sort stably by node).
     cn = np.array(ctx.choice_node, dtype=np.int64)
     order = np.argsort(cn, kind="stable")
     remap = np.empty_like(order)
@@ -949,16 +1148,24 @@ def explore(
     max_depth: int | None = None,
     max_seconds: float | None = None,
     progress: ProgressArg = None,
+    order: str = DEFAULT_ORDER,
 ) -> BeliefGraph:
     """Explore the ``(b, q, memory)`` graph that ``controller`` reaches from ``(p0, q0)``.
 
-    Breadth-first, with exact Bayes updates and edge probabilities ``P(o | b, a)``; beliefs
-    are merged only within the relative ``tolerance`` (module docstring). Budgets: at most
-    ``max_nodes`` nodes (an expansion that would exceed it is not made), nodes at depth
-    ``max_depth`` are not expanded, and no new batch of expansions starts after
-    ``max_seconds``. Unexpanded nodes form the frontier. Where
+    Exact Bayes updates and edge probabilities ``P(o | b, a)``; beliefs are merged only
+    within the relative ``tolerance`` (module docstring). Budgets: at most ``max_nodes``
+    nodes (an expansion that would exceed it is not made), nodes at depth ``max_depth`` (the
+    shortest path from the root) are not expanded, and no new batch of expansions starts
+    after ``max_seconds``. Unexpanded nodes form the frontier. Where
     ``controller.epsilon_by_verifier`` holds, every node also gets one choice per
     epsilon-edge at its automaton state (the graph is then an MDP).
+
+    ``order`` (:data:`ORDERS`) decides which pending nodes are expanded next, in batches of
+    ``_BATCH``: ``"probability"`` (the default) those with the largest probability of the
+    paths found to them (an MDP node's choices share equally), ``"breadth"`` those found
+    first. The bounds are sound in either order; on a budget, most probable first leaves
+    less probability on the frontier where the graph is wide
+    (``docs/exact-verification.md``, section "Exploration order").
     """
     if not isinstance(product, Product):
         raise VerificationError(f"expected a Product (toolkit.product.product), got "
@@ -969,7 +1176,7 @@ def explore(
     if controller.product is not product:
         raise PolicyError("this controller was built for another product")
     return _explore(product, controller, tolerance=tolerance, max_nodes=max_nodes,
-                    max_depth=max_depth, max_seconds=max_seconds, progress=progress)
+                    max_depth=max_depth, max_seconds=max_seconds, progress=progress, order=order)
 
 
 def explore_all_actions(
@@ -980,14 +1187,15 @@ def explore_all_actions(
     max_depth: int | None = None,
     max_seconds: float | None = None,
     progress: ProgressArg = None,
+    order: str = DEFAULT_ORDER,
 ) -> BeliefGraph:
     """Explore the product belief MDP itself: every model action and every enabled
-    epsilon-action at every node (same budgets and merging as :func:`explore`)."""
+    epsilon-action at every node (same budgets, merging and ``order`` as :func:`explore`)."""
     if not isinstance(product, Product):
         raise VerificationError(f"expected a Product (toolkit.product.product), got "
                                 f"{type(product).__name__}")
     return _explore(product, None, tolerance=tolerance, max_nodes=max_nodes,
-                    max_depth=max_depth, max_seconds=max_seconds, progress=progress)
+                    max_depth=max_depth, max_seconds=max_seconds, progress=progress, order=order)
 
 
 class GraphBounds(NamedTuple):
@@ -1034,6 +1242,7 @@ def verify_exact(
     compare_max: bool = True,
     progress: ProgressArg = None,
     on_graph: Callable[[BeliefGraph], None] | None = None,
+    order: str = DEFAULT_ORDER,
 ) -> VerificationResult:
     """Exact satisfaction probability of ``policy`` on ``product``, with sound bounds.
 
@@ -1048,16 +1257,18 @@ def verify_exact(
     budgets (:func:`explore_all_actions`) and the bounds on the best satisfaction
     probability of any policy on it go into ``details["max_over_policies"]``. ``on_graph``,
     if given, is called with the policy's explored graph (to export it without exploring
-    twice).
+    twice). ``order`` is the exploration order of both explorations (:func:`explore`), and
+    goes into ``parameters["order"]``.
     """
     t0 = time.perf_counter()
     _check_budgets(tolerance, max_nodes, max_depth, max_seconds)
+    _check_order(order)
     if not isinstance(product, Product):
         raise VerificationError(f"expected a Product (toolkit.product.product), got "
                                 f"{type(product).__name__}")
     controller = as_controller(policy, product, epsilon=epsilon)
     budgets = dict(tolerance=tolerance, max_nodes=max_nodes, max_depth=max_depth,
-                   max_seconds=max_seconds)
+                   max_seconds=max_seconds, order=order)
     graph = explore(product, controller, progress=progress, **budgets)  # type: ignore[arg-type]
     if on_graph is not None:
         on_graph(graph)
@@ -1077,6 +1288,7 @@ def verify_exact(
         "max_nodes": max_nodes,
         "max_depth": max_depth,
         "max_seconds": max_seconds,
+        "order": order,
         "epsilon": _epsilon_parameter(epsilon, controller),
         "policy": controller.description,
     }
