@@ -133,6 +133,20 @@ class BayesAction:
         return _Csr(Ts.ptr, Ts.cols, Ts.vals.astype(complex))
 
     @cached_property
+    def Tt(self) -> sp.csr_array:
+        """``T`` transposed, in csr form with sorted indices: ``Tt @ b`` is ``b T`` for one
+        dense belief without building a transposed matrix on every call."""
+        Tt = sp.csr_array(sp.csr_array(self.T).T)
+        Tt.sort_indices()
+        return Tt
+
+    def predict(self, b: np.ndarray) -> np.ndarray:
+        """``b T`` for dense beliefs ``(S,)`` or ``(N, S)`` (a sparse ``T`` stays sparse)."""
+        if self.dense_T or b.ndim != 1:
+            return _predict_dense(b, self.T)
+        return np.asarray(self.Tt @ b)
+
+    @cached_property
     def Zs(self) -> sp.csr_array:
         """``Z`` as csr with its positive entries."""
         return sp.csr_array(self.Z * (self.Z > 0))
@@ -422,7 +436,7 @@ def update_rows(model: POMDP | BayesAction, b: np.ndarray, action: int | str,
         act = bayes_actions(model)[model.action_index(action)]
         b = _beliefs(model, b)
         obs = _observation_indices(model, b, observations)
-    pred = _predict_dense(b, act.T)
+    pred = act.predict(b)
     if b.ndim == 1:
         return RowUpdates(*_normalise_rows(pred * act.Z[:, int(obs)]))
     if obs.ndim == 0:

@@ -94,6 +94,14 @@ def node_key(b: np.ndarray, q: int, letter: int,
     return int(q), int(letter), r.tobytes()
 
 
+def _key_rows(B: np.ndarray, Q: np.ndarray, letters: np.ndarray, decimals: int) -> np.ndarray:
+    """:func:`node_key` of many rows as one comparable (void) value each."""
+    R = np.round(np.asarray(B, dtype=float), decimals) + 0.0
+    M = np.ascontiguousarray(np.column_stack([np.asarray(Q, dtype=float),
+                                              np.asarray(letters, dtype=float), R]))
+    return M.view(np.dtype((np.void, M.shape[1] * 8))).ravel()
+
+
 def ldba_fingerprint(product: Product) -> dict[str, Any]:
     """What identifies the product's automaton: sizes, acceptance and a hash of its transitions."""
     ldba = product.ldba
@@ -139,6 +147,31 @@ def is_trivial(product: Product) -> bool:
     return table is not None and bool(np.all(table[0] == 0))
 
 
+class _Group:
+    """Recorded beliefs ``beliefs[idx]`` for nearest-neighbour queries (Euclidean): sparse
+    products ``|c|^2 - 2 b . c`` in chunks (a KD-tree is no faster than brute force in the
+    dimensions of belief spaces, and beliefs are sparse)."""
+
+    def __init__(self, idx: np.ndarray, beliefs: np.ndarray) -> None:
+        import scipy.sparse as sp
+
+        self.idx = idx
+        self.C = sp.csr_array(beliefs[idx]).T.tocsr()  # (S, n)
+        self.sq = np.einsum("ns,ns->n", beliefs[idx], beliefs[idx])
+
+    def nearest(self, B: np.ndarray) -> np.ndarray:
+        """The node index nearest to each row of ``B``."""
+        import scipy.sparse as sp
+
+        out = np.empty(B.shape[0], dtype=np.int64)
+        step = max(1, 2_000_000 // max(1, self.idx.size))
+        for start in range(0, B.shape[0], step):
+            rows = sp.csr_array(B[start:start + step])
+            d = self.sq[None, :] - 2.0 * np.asarray((rows @ self.C).todense())
+            out[start:start + step] = self.idx[np.argmin(d, axis=1)]
+        return out
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class LearnedPolicy:
     """A lexicographic (satisfaction first, reward second) policy on a product belief MDP.
@@ -177,6 +210,7 @@ class LearnedPolicy:
     merge_decimals: int = KEY_DECIMALS
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
     loss_budget: float | None = None
+    lookahead: bool = False
 
     @property
     def budget_total(self) -> float:
@@ -224,19 +258,17 @@ class LearnedPolicy:
             zip(self.node_beliefs, self.node_q, self._node_letters, strict=True))}
 
     @cached_property
-    def _groups(self) -> dict[tuple[int, int], tuple[np.ndarray, Any]]:
-        """Recorded nodes by ``(q, letter)`` (letter ``-1``: any), with a KD-tree each, for the
-        nearest recorded belief."""
-        from scipy.spatial import cKDTree
-
-        out: dict[tuple[int, int], tuple[np.ndarray, Any]] = {}
+    def _groups(self) -> dict[tuple[int, int], _Group]:
+        """Recorded expanded nodes by ``(q, letter)`` (letter ``-1``: any), for the nearest
+        recorded belief."""
+        out: dict[tuple[int, int], _Group] = {}
         for q in np.unique(self.node_q[self._expanded]):
             same = (self.node_q == q) & self._expanded
-            out[(int(q), -1)] = (np.flatnonzero(same), None)
+            out[(int(q), -1)] = _Group(np.flatnonzero(same), self.node_beliefs)
             for lab in np.unique(self._node_letters[same]):
-                out[(int(q), int(lab))] = (np.flatnonzero(same & (self._node_letters == lab)),
-                                           None)
-        return {k: (v[0], cKDTree(self.node_beliefs[v[0]])) for k, v in out.items()}
+                out[(int(q), int(lab))] = _Group(
+                    np.flatnonzero(same & (self._node_letters == lab)), self.node_beliefs)
+        return out
 
     @cached_property
     def _expanded(self) -> np.ndarray:
@@ -257,6 +289,12 @@ class LearnedPolicy:
             letter = int(self.product.letters(np.asarray(b, dtype=float)[None, :])[0])
         return self._index.get(node_key(b, q, letter, self.merge_decimals))
 
+    def records(self, b: np.ndarray, q: int) -> bool:
+        """Whether ``(b, q)`` falls on a recorded node that the learner expanded (the policy
+        then acts on that node's own values)."""
+        node = self.node_of(b, q)
+        return node is not None and bool(self._expanded[node])
+
     def _vector_values(self, b: np.ndarray, q: int, letter: int) -> np.ndarray:
         """``Q_r(b, q, a)`` for every product action from the vectors tagged ``(q, a, L(b))``."""
         out = np.full(self.product.n_actions, -np.inf)
@@ -273,8 +311,7 @@ class LearnedPolicy:
         grp = self._groups.get((q, letter)) or self._groups.get((q, -1))
         if grp is None:
             return None
-        idx, tree = grp
-        return int(idx[int(tree.query(b)[1])])
+        return int(grp.nearest(b[None, :])[0])
 
     def values(self, b: np.ndarray, q: int,
                letter: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
@@ -291,16 +328,132 @@ class LearnedPolicy:
             return qr, qp, -1
         if letter is None:
             letter = int(self.product.letters(b[None, :])[0])
+        qr, qp, att = self._recorded_values(b, q, letter)
+        if self.lookahead:
+            qp = self.lookahead_batch(b[None, :], np.array([q]), np.array([letter]))[0]
+        return qr, qp, att
+
+    def _recorded_values(self, b: np.ndarray, q: int,
+                         letter: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """:meth:`values` from the recorded nodes and vectors alone (no lookahead)."""
         node = self.node_of(b, q, letter)
         if node is not None and self._expanded[node]:
-            return self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
-        qr = self._vector_values(b, q, letter)
-        near = self._nearest(b, q, letter)
-        if near is None:
-            qp = np.where(np.isfinite(qr), 0.0, np.nan)
-            return qr, qp, -1
-        qr = np.where(np.isfinite(qr), qr, self.node_qr[near])
-        return qr, self.node_qp[near], int(self.node_attractor[near])
+            qr, qp, att = self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
+        else:
+            qr = self._vector_values(b, q, letter)
+            near = self._nearest(b, q, letter)
+            if near is None:
+                qp = np.where(np.isfinite(qr), 0.0, np.nan)
+                return qr, qp, -1
+            qr = np.where(np.isfinite(qr), qr, self.node_qr[near])
+            qp, att = self.node_qp[near], int(self.node_attractor[near])
+        return qr, qp, att
+
+    def values_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray
+                     ) -> list[tuple[np.ndarray, np.ndarray, int]]:
+        """:meth:`values` at many product beliefs at once (the lookahead batched)."""
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        if not self.lookahead:
+            return [self.values(b, int(q), int(x)) for b, q, x in zip(B, Q, letters,
+                                                                     strict=True)]
+        QP = self.lookahead_batch(B, np.asarray(Q), np.asarray(letters))
+        out = []
+        for k, (b, q, x) in enumerate(zip(B, Q, letters, strict=True)):
+            qr, _, att = self._recorded_values(b, int(q), int(x))
+            out.append((qr, QP[k], att))
+        return out
+
+    def lookahead_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray) -> np.ndarray:
+        """``Q_p(b, q, a)`` by one step of exact lookahead (satisfaction first, at any belief),
+        for the rows of ``B`` at once, shape ``(n, n_product_actions)``: for a model action,
+        ``sum_o P(o | b, a) V_p(b'_o, q')`` with ``q' = delta(q, L(b))`` (the kernel's
+        successors, labelled together) and the leaves valued by :meth:`leaf_values`; for an
+        epsilon-move to ``q_k``, the best lookahead value at ``(b, q_k)``. ``nan`` where an
+        action is not enabled."""
+        from toolkit.belief import bayes_actions, sparse_successors
+
+        prod = self.product
+        n, A = B.shape[0], prod.n_model_actions
+        out = np.full((n, prod.n_actions), np.nan)
+        live = np.flatnonzero(Q != SINK)
+        Q2 = np.full(n, SINK, dtype=np.int64)
+        Q2[live] = prod.ldba.step_batch(Q[live], letters[live])
+        acts = bayes_actions(prod.model)
+        for a in range(A):
+            succ = sparse_successors(B, acts[a], flush=False)
+            m = succ.probabilities.size
+            B2 = np.zeros((m, B.shape[1]))
+            B2[np.repeat(np.arange(m), np.diff(succ.ptr)), succ.cols] = succ.vals
+            leaf = self.leaf_values(B2, Q2[succ.row], prod.letters(B2))
+            out[:, a] = np.bincount(succ.row, succ.probabilities * leaf, minlength=n)
+        for k, (src, dst) in enumerate(prod.epsilon_actions):
+            rows = np.flatnonzero(Q == src)
+            if rows.size:
+                sub = self.lookahead_batch(B[rows], np.full(rows.size, dst), letters[rows])
+                out[rows, A + k] = np.nanmax(sub, axis=1)
+        return out
+
+    def leaf_values(self, B: np.ndarray, Q: np.ndarray | int, letters: np.ndarray) -> np.ndarray:
+        """``V_p`` at the product beliefs ``(B[k], Q[k])`` with labels ``letters``: 0 where the
+        next automaton step is a dead state (no run can accept), 1 where it is universal (every
+        run accepts); elsewhere the best ``Q_p`` of the recorded node, or of the nearest
+        expanded node with the same ``q`` and label (never one of another label); 0 where there
+        is none (pessimistic)."""
+        n = B.shape[0]
+        Q = np.broadcast_to(np.asarray(Q, dtype=np.int64), (n,))
+        out = np.zeros(n)
+        if n == 0:
+            return out
+        live = np.flatnonzero(Q != SINK)
+        nxt = np.full(n, SINK, dtype=np.int64)
+        nxt[live] = self.product.ldba.step_batch(Q[live], letters[live])
+        dead, universal = self._verdicts
+        out[np.isin(nxt, list(universal))] = 1.0
+        rest = np.flatnonzero((nxt != SINK) & ~np.isin(nxt, list(dead | universal)))
+        node = self._lookup(B[rest], Q[rest], letters[rest])
+        hit = node >= 0
+        hit[hit] = self._expanded[node[hit]]
+        out[rest[hit]] = self._node_vp[node[hit]]
+        miss = rest[~hit]
+        if miss.size == 0:
+            return out
+        missing = miss.tolist()
+        for q, lab in {(int(Q[k]), int(letters[k])) for k in missing}:
+            grp = self._groups.get((q, lab))
+            if grp is None:
+                continue  # no recorded belief with this q and label: pessimistic 0
+            ks = miss[(Q[miss] == q) & (letters[miss] == lab)]
+            out[ks] = self._node_vp[grp.nearest(B[ks])]
+        return out
+
+    def _lookup(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray) -> np.ndarray:
+        """The recorded node of each ``(B[k], Q[k])`` with label ``letters[k]`` (``-1``: none):
+        :func:`node_key` for a batch, by binary search in the sorted keys."""
+        keys, order = self._sorted_keys
+        if keys.size == 0 or B.shape[0] == 0:
+            return np.full(B.shape[0], -1, dtype=np.int64)
+        want = _key_rows(B, Q, letters, self.merge_decimals)
+        pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+        return np.where(keys[pos] == want, order[pos], -1)
+
+    @cached_property
+    def _sorted_keys(self) -> tuple[np.ndarray, np.ndarray]:
+        rows = _key_rows(self.node_beliefs, self.node_q, self._node_letters, self.merge_decimals)
+        order = np.argsort(rows, kind="stable")
+        return rows[order], order
+
+    @cached_property
+    def _node_vp(self) -> np.ndarray:
+        """The best ``Q_p`` of every recorded node (``0`` where none is known)."""
+        qp = self.node_qp
+        known = ~np.isnan(qp)
+        return np.where(known.any(axis=1), np.max(np.where(known, qp, -np.inf), axis=1), 0.0) \
+            if qp.size else np.zeros(qp.shape[0])
+
+    @cached_property
+    def _verdicts(self) -> tuple[frozenset[int], frozenset[int]]:
+        ldba = self.product.ldba
+        return frozenset(ldba.dead_states()), frozenset(ldba.universal_states)
 
     def loss_units(self, qp: np.ndarray) -> np.ndarray:
         """What each product action costs of the loss budget: its deficit ``max Q_p - Q_p(a)``
@@ -355,10 +508,12 @@ class LearnedPolicy:
         return not self.unconstrained
 
     def decide(self, b: np.ndarray, q: int, steps_since_accepting: int = 0,
-               letter: int | None = None, budget: int = 0) -> tuple[int, int]:
+               letter: int | None = None, budget: int = 0,
+               values: tuple[np.ndarray, np.ndarray, int] | None = None) -> tuple[int, int]:
         """The product action at ``(b, q)`` and the loss-budget units it uses, with ``budget``
-        units left (see :meth:`act`); ``letter`` is ``L(b)`` when the caller knows it."""
-        qr, qp, attractor = self.values(b, q, letter)
+        units left (see :meth:`act`); ``letter`` is ``L(b)`` when the caller knows it,
+        ``values`` the :meth:`values` there when the caller has them (:meth:`values_batch`)."""
+        qr, qp, attractor = self.values(b, q, letter) if values is None else values
         if not self.makes_progress:
             return self._lexicographic(qr, attractor, self.safe_actions(qp, q)), 0
         costs = self.action_costs(qp, q)
@@ -452,9 +607,10 @@ class LearnedPolicy:
             return Controller(prod, m0, run.act_verifier, run.next_verifier, True, None,
                               f"learned policy (patience {k}, loss budget "
                               f"{self.budget_total:g}, "
-                              "epsilon-moves by the verifier)")
+                              "epsilon-moves by the verifier)", run.act_verifier_batch)
         return Controller(prod, m0, run.act_policy, run.next_policy, False, None,
-                          f"learned policy (patience {k}, loss budget {self.budget_total:g})")
+                          f"learned policy (patience {k}, loss budget {self.budget_total:g})",
+                          run.act_policy_batch)
 
     def tracker(self, filter_model: POMDP | None = None) -> TrackingController:
         """A controller that tracks ``(b, q)`` from observations (for running in an environment)."""
@@ -500,6 +656,7 @@ class LearnedPolicy:
             "unconstrained": self.unconstrained,
             "tie": self.tie,
             "merge_decimals": self.merge_decimals,
+            "lookahead": self.lookahead,
             "info": _jsonable(self.info),
         }
 
@@ -616,6 +773,38 @@ class _Execution:
         q2, bb2 = self.step(q, bb, a, o)
         c2 = 0 if q2 in self.accepting else min(int(c) + 1, self.k)
         return (c2, q2, bb2, budget)
+
+    def prefetch(self, mems: list[Hashable]) -> None:
+        """Make the first choice of each memory in one batch (the lookahead is batched); the
+        memo then serves :meth:`resolve` (epsilon-chains may still decide one by one)."""
+        want: dict[tuple[Any, ...], tuple[int, bytes, int, int]] = {}
+        for m in mems:
+            c, q, bb, budget = cast(_Memory, m)
+            c = 0 if q in self.accepting else int(c)
+            key = (q, bb, c >= self.k, budget)
+            if key not in self.chosen:
+                want[key] = (q, bb, c, budget)
+        if len(want) < 2:
+            return
+        items = list(want.items())
+        B = np.stack([np.frombuffer(v[1], dtype=np.float64) for _, v in items])
+        Q = np.array([v[0] for _, v in items], dtype=np.int64)
+        letters = self.product.letters(B)
+        for (_, v), x in zip(items, letters, strict=True):
+            self.letters.setdefault(v[1], int(x))
+        vals = self.policy.values_batch(B, Q, letters)
+        for k, ((key, (q, _, c, budget)), got) in enumerate(zip(items, vals, strict=True)):
+            self.chosen[key] = self.policy.decide(B[k], q, c, int(letters[k]), budget,
+                                                  values=got)
+
+    def act_verifier_batch(self, B: np.ndarray, Q: np.ndarray, mems: list[Hashable]) -> list[int]:
+        self.prefetch(mems)
+        return [self.resolve(m)[0] for m in mems]
+
+    def act_policy_batch(self, B: np.ndarray, Q: np.ndarray, mems: list[Hashable]) -> list[int]:
+        self.prefetch([(0 if q in self.accepting else m[0], int(q), self.key(b), m[3])
+                       for b, q, m in zip(B, Q, cast(list[_Memory], mems), strict=True)])
+        return [self.act_policy(b, int(q), m) for b, q, m in zip(B, Q, mems, strict=True)]
 
     def act_verifier(self, b: np.ndarray, q: int, m: Hashable) -> int:
         return self.resolve(m)[0]  # the verifier's q is not the policy's: use the own one
@@ -802,6 +991,7 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         tie=float(meta.get("tie", 0.0)),
         loss_budget=float(meta["loss_budget"]) if "loss_budget" in meta else None,
         merge_decimals=int(meta.get("merge_decimals", KEY_DECIMALS)),
+        lookahead=bool(meta.get("lookahead", False)),
         info=dict(meta.get("info", {})),
     )
 
