@@ -134,3 +134,19 @@ def test_learner_notes_merging_only_when_it_happens() -> None:
     res2 = learn(chain, rng=np.random.default_rng(0), max_seconds=5)
     assert res2.merged_beliefs >= 1 and 0 < res2.merge_distance < 0.01
     assert any("merged" in n for n in res2.notes)
+
+
+def test_solve_refines_by_default_and_reports_each_round(tmp_path) -> None:
+    """The learn-verify-refine loop: every round's sound bounds beside the graph estimate; the
+    printed satisfaction is the returned policy's (the best verified lower bound)."""
+    summary = _solve_json(tmp_path, creeping_chain(), "G (b[s0] > 0.505)")
+    rounds = summary["refine"]["rounds"]
+    assert rounds and summary["refine"]["stopped"] in ("met", "exact", "budget")
+    for r in rounds:
+        assert 0.0 <= r["lower"] <= r["upper"] <= 1.0
+    assert summary["satisfaction"]["lower"] == max(r["lower"] for r in rounds)
+    # the graph's false loop says 1; the verifier shows 0 for every round's policy
+    assert rounds[0]["graph_satisfaction"] == 1.0
+    assert all(r["upper"] == 0.0 for r in rounds)
+    plain = _solve_json(tmp_path, creeping_chain(), "G (b[s0] > 0.505)", "--no-refine")
+    assert "refine" not in plain and plain["satisfaction"]["upper"] == 0.0

@@ -8,6 +8,7 @@ Heavy modules (numpy, scipy, sympy, cvxpy, networkx) are imported inside the com
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -194,6 +195,9 @@ def _exact_arguments(g: argparse._ArgumentGroup) -> None:
     g.add_argument("--max-nodes", type=int, default=200_000, help="node budget (default 200000)")
     g.add_argument("--max-depth", type=int, default=None, help="depth budget (default none)")
     g.add_argument("--max-seconds", type=float, default=None, help="time budget (default none)")
+    g.add_argument("--order", choices=["breadth", "probability"], default="probability",
+                   help="expand the most probable pending beliefs first (default: tighter "
+                   "bounds on the same budget) or those found first (breadth)")
     g.add_argument("--no-max", action="store_true",
                    help="skip the maximum over all policies on the explored belief MDP")
     g.add_argument("--graph", type=Path, default=None,
@@ -230,7 +234,14 @@ def _solve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimate-model", action="store_true",
                    help="filter beliefs with a model estimated from simulator data")
     p.add_argument("--budget", type=float, default=60.0, metavar="SECONDS",
-                   help="time budget in seconds (default 60)")
+                   help="time budget in seconds (default 60); with --refine it covers the "
+                   "learning and the exact verification rounds")
+    p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
+                   help="learn-verify-refine (the default): verify the policy exactly while "
+                   "learning, print the verified lower bound beside the learner's estimate "
+                   "each round, add the verifier's counterexamples to the learner's graph, "
+                   "and stop early when the two meet; --no-refine: learn for the budget, then "
+                   "verify once")
     p.add_argument("--max-iterations", type=int, default=None)
     p.add_argument("-o", "--output", type=Path, required=True,
                    help="the policy file (.json, with an .npz beside it)")
@@ -632,7 +643,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         res = verify_exact(prod, policy, epsilon=args.epsilon, tolerance=args.tolerance,
                            max_nodes=args.max_nodes, max_depth=args.max_depth,
                            max_seconds=args.max_seconds, compare_max=not args.no_max,
-                           progress=progress,
+                           order=args.order, progress=progress,
                            on_graph=None if args.graph is None
                            else lambda g: _export_graph(g, args.graph))
         results.append(res)
@@ -708,15 +719,26 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if args.max_iterations is not None:
         kw["max_iterations"] = args.max_iterations
     learn_rng, verify_rng = np.random.default_rng(args.seed).spawn(2)
-    res = learn(prod, mode=args.mode, qp=args.qp,
-                filter_model="estimated" if args.estimate_model else "given",
-                max_seconds=args.budget, rng=learn_rng, progress=not quiet, **kw)
+    opts = dict(mode=args.mode, qp=args.qp,
+                filter_model="estimated" if args.estimate_model else "given", **kw)
+    refined = None
+    if args.refine:
+        from verification.refine import learn_verified
+
+        refined = learn_verified(
+            prod, rng=learn_rng, max_seconds=args.budget, learner_progress=False,
+            progress=None if quiet else (lambda r: print(r.line(), file=sys.stderr,
+                                                         flush=True)), **opts)
+        res = refined.learned
+    else:
+        res = learn(prod, max_seconds=args.budget, rng=learn_rng, progress=not quiet, **opts)
     saved, _ = res.policy.save(args.output)  # adds .json when the name lacks it
     if args.sarsop is not None:
         from toolkit.policy import write_sarsop_policy
 
         write_sarsop_policy(res.policy.to_alpha_policy(), args.sarsop, model.name)
-    report = _verify_learned(args, prod, res, verify_rng, quiet)
+    report = _verify_learned(args, prod, res, verify_rng, quiet,
+                             None if refined is None else refined.verified)
     if args.json:
         out = {
             "model": model.name, "formula": args.formula, "mode": res.mode, "qp": res.qp,
@@ -727,8 +749,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             "seconds": round(res.seconds, 4), "seed": args.seed, "policy": str(saved),
             "notes": list(res.notes),
         }
+        if refined is not None:
+            out["refine"] = {"stopped": refined.stopped, "seconds": round(refined.seconds, 4),
+                             "rounds": [dataclasses.asdict(r) for r in refined.rounds]}
         print(json.dumps(out))
     else:
+        if refined is not None:
+            print(refined.summary())
         print(res.summary())
         for note in res.notes:
             print(f"  note: {note}")
@@ -738,10 +765,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _verify_learned(args: argparse.Namespace, prod: Any, res: Any, rng: Any,
-                    quiet: bool) -> Any:
-    """The returned policy's figures, as the verifiers show them (``iltl solve``)."""
+                    quiet: bool, exact: Any = None) -> Any:
+    """The returned policy's figures, as the verifiers show them (``iltl solve``); ``exact``:
+    its exact verification when the refine loop made one."""
     from verification.report import verify_policy
 
+    if exact is not None:
+        return verify_policy(prod, res.policy, rng=rng, runs=args.verify_runs,
+                             reward_runs=min(args.verify_runs, 500), learned=res, exact=exact)
     secs = args.verify_seconds
     if secs is None:
         secs = min(60.0, max(5.0, 0.5 * args.budget))

@@ -250,11 +250,14 @@ class _Graph:
 
 def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
                optimistic: bool,
-               proxy: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
+               proxy: np.ndarray | None = None,
+               heuristic: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray]:
     """The sampled graph as a :class:`verification.mdp.FiniteMDP` with one extra absorbing state
     standing for the unexpanded beliefs: accepting while exploring (``optimistic``, so that the
     greedy policy is drawn to what it does not know yet), non-accepting for the final values.
     With ``proxy``, an unexpanded belief moves to its proxy (the nearest expanded belief) instead.
+    With ``heuristic`` (and ``optimistic``), unexpanded node ``i`` is worth ``heuristic[i]``:
+    it moves to the accepting sink with that probability and to a rejecting one otherwise.
     Returns ``(mdp, choice_of_pair, pair_of_choice)``."""
     from toolkit.finite_mdp import FiniteMDP
 
@@ -273,6 +276,24 @@ def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
         [[0], np.cumsum(counts)])[pair_node[order]])
     choice_of_pair[order] = pos
     n_choices = int(row_start[-1])
+    if optimistic and heuristic is not None:
+        # two sinks: N accepting, N + 1 rejecting; frontier node i splits h_i : 1 - h_i
+        row_start = np.append(row_start, n_choices + 1)
+        h = np.clip(heuristic[frontier], 0.0, 1.0)
+        rows = np.concatenate([choice_of_pair[P], row_start[frontier], row_start[frontier],
+                               [n_choices - 1, n_choices]])
+        cols = np.concatenate([J, np.full(frontier.size, N), np.full(frontier.size, N + 1),
+                               [N, N + 1]])
+        vals = np.concatenate([W, h, 1.0 - h, [1.0, 1.0]])
+        T = sp.csr_array((vals, (rows, cols)), shape=(n_choices + 1, N + 2))
+        T.sum_duplicates()
+        T.eliminate_zeros()
+        labels = np.full(n_choices + 1, -1, dtype=np.int64)
+        labels[choice_of_pair] = pair_action
+        pair_of_choice = np.full(n_choices + 1, -1, dtype=np.int64)
+        pair_of_choice[choice_of_pair] = np.arange(g.n_pairs)
+        acc = np.append(np.asarray(g.product.is_accepting(g.q[:N]), dtype=bool), [True, False])
+        return FiniteMDP(T, row_start, acc, labels), choice_of_pair, pair_of_choice
     rows = np.concatenate([choice_of_pair[P], row_start[frontier], [n_choices - 1]])
     fr_to = np.full(frontier.size, N)
     if proxy is not None:
@@ -287,6 +308,47 @@ def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
     pair_of_choice[choice_of_pair] = np.arange(g.n_pairs)
     acc = np.append(np.asarray(g.product.is_accepting(g.q[:N]), dtype=bool), optimistic)
     return FiniteMDP(T, row_start, acc, labels), choice_of_pair, pair_of_choice
+
+
+def state_satisfaction(product: Product) -> np.ndarray:
+    """``V(s, q)``: the best probability of the Büchi condition on the fully observable product,
+    with each state labelled as its point-mass belief (``L(delta_s)``), shape ``(S, n_q)``.
+
+    Not a bound for beliefs (a mixture's label is not its states' labels); the learner uses
+    ``b . V(., q)`` as the value of unexpanded beliefs while it explores, so that the search
+    heads for acceptance (as ``b . V_MDP`` guides the reward), instead of counting every
+    unexplored belief as accepting."""
+    from toolkit.finite_mdp import FiniteMDP, max_buchi
+
+    model, ldba = product.model, product.ldba
+    S, nq, A = model.n_states, ldba.n_states, product.n_model_actions
+    letters = product.letters(np.eye(S)) if S <= 4096 else np.concatenate(
+        [product.letters(np.eye(S)[k:k + 1024]) for k in range(0, S, 1024)])
+    eps = [product.epsilon_actions_at(q) for q in range(nq)]
+    n_ch = np.array([A + len(eps[q]) for _ in range(S) for q in range(nq)] + [1])
+    row_start = np.concatenate([[0], np.cumsum(n_ch)]).astype(np.int64)
+    sink = S * nq
+    rows, cols, vals = [np.array([row_start[sink]])], [np.array([sink])], [np.ones(1)]
+    for q in range(nq):
+        qn = ldba.step_batch(np.full(S, q), letters)  # delta(q, L(delta_s)) for every s
+        for a in range(A):
+            T = sp.coo_array(model.T[a]) if sp.issparse(model.T[a]) else \
+                sp.coo_array(np.asarray(model.T[a]))
+            r, c = np.asarray(T.row), np.asarray(T.col)
+            rows.append(row_start[r * nq + q] + a)
+            cols.append(np.where(qn[r] >= 0, c * nq + qn[r], sink))
+            vals.append(np.asarray(T.data, dtype=float))
+        for k, e in enumerate(eps[q]):
+            dst = product.epsilon_actions[e - A][1]
+            rows.append(row_start[np.arange(S) * nq + q] + A + k)
+            cols.append(np.arange(S) * nq + dst)
+            vals.append(np.ones(S))
+    Tm = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(int(row_start[-1]), sink + 1))
+    acc = np.append(np.tile(np.asarray(product.is_accepting(np.arange(nq)), dtype=bool), S),
+                    False)
+    V, _ = max_buchi(FiniteMDP(Tm, row_start, acc))
+    return np.asarray(V[:sink], dtype=float).reshape(S, nq)
 
 
 def _two_discount(mdp: Any, gamma: float, gamma_b: float, max_iterations: int = 200,
@@ -369,6 +431,16 @@ class _Learner:
         # iterated up from 0 to within about 1e-9 of the optimum
         self.v_mdp = mdp_values(self.f, tol=1e-9 * (1.0 - self.gamma),
                                 initial=np.zeros(self.f.n_states)).max(axis=0)
+        # ... and the satisfaction of the fully observable product (labels of point masses),
+        # the value of unexpanded beliefs while exploring (a heuristic, not a bound)
+        self.vp_state: np.ndarray | None = None
+        if cfg.frontier == "state-mdp":
+            from toolkit.product import product as make_product
+
+            # on the filter's model: the sample-based learner with an estimated filter never
+            # reads the simulator's T
+            filt = product if self.f is product.model else make_product(self.f, product.ldba)
+            self.vp_state = state_satisfaction(filt)
         self._plan_cache: tuple[Any, ...] = ()
         self._plan_version = -1
         self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
@@ -382,6 +454,10 @@ class _Learner:
         self.vp = np.zeros(0)
         self._arrs: tuple[np.ndarray, ...] | None = None
         self._arrs_version = -1
+        # where exploration starts: (p0, q0), then beliefs added by LearnerSession.add_beliefs
+        # (the verifier's counterexamples), weighted by how likely the policy reaches them
+        self.roots = np.zeros(1, dtype=np.int64)
+        self.root_weights = np.ones(1)
 
     # -- expansion -----------------------------------------------------------------------------
 
@@ -433,8 +509,11 @@ class _Learner:
 
         g = self.g
         arrs = self.arrays()
+        heur = None
+        if self.optimistic and self.vp_state is not None:
+            heur = np.einsum("ns,ns->n", g.B[:g.n], self.vp_state[:, g.q[:g.n]].T)
         mdp, choice_of_pair, pair_of_choice = _graph_mdp(
-            g, arrs, self.optimistic, self.proxy if self.use_proxy else None)
+            g, arrs, self.optimistic, self.proxy if self.use_proxy else None, heur)
         N = g.n
         own = self.rules.satisfaction(mdp)
         if own is not None:
@@ -449,6 +528,7 @@ class _Learner:
             m = min(self.vp.size, N)
             V0[:m] = self.vp[:m]
             V0[N] = 1.0 if self.optimistic else 0.0
+            V0[N + 1:] = 0.0  # the rejecting sink of heuristic frontier values
             V, Q = _two_discount(mdp, self.gamma_p, self.gamma_b, V0=V0 if m else None,
                                  sweeps=_QP_SWEEPS if self.exploring else 0)
             best = np.maximum.reduceat(Q, mdp.row_start[:-1])
@@ -608,9 +688,15 @@ class _Learner:
         used[g.pair_of[np.flatnonzero(ok2), att[ok2]]] = True
         pn = np.asarray(g.pair_node, dtype=np.int64)
         e = used[P]
-        G = sp.csr_array((W[e], (pn[P[e]], J[e])), shape=(N, N))
-        seen = np.zeros(N, dtype=bool)
-        seen[csg.breadth_first_order(G, 0, directed=True, return_predecessors=False)] = True
+        # one extra node N leads to every root, so that one search finds what they reach
+        roots = self.roots
+        G = sp.csr_array((np.concatenate([W[e], np.ones(roots.size)]),
+                          (np.concatenate([pn[P[e]], np.full(roots.size, N)]),
+                           np.concatenate([J[e], roots]))), shape=(N + 1, N + 1))
+        seen = np.zeros(N + 1, dtype=bool)
+        seen[csg.breadth_first_order(G, N, directed=True, return_predecessors=False)] = True
+        seen = seen[:N]
+        G = sp.csr_array(G[:N][:, :N])
         expanded = np.bincount(pn, minlength=N) > 0
         frontier = np.flatnonzero(seen & ~expanded)
         if frontier.size <= 1:
@@ -621,7 +707,7 @@ class _Learner:
         Gt = (sp.diags_array(np.where(rs > 0, 1.0 / np.where(rs > 0, rs, 1.0), 0.0)) @ G).T
         Gt = sp.csr_array(Gt)
         x = np.zeros(N)
-        x[0] = 1.0
+        np.add.at(x, self.roots, self.root_weights)
         occ = x.copy()
         for _ in range(64):
             x = self.gamma * (Gt @ x)
@@ -629,6 +715,7 @@ class _Learner:
             if x.sum() < 1e-12:
                 break
         return frontier[np.lexsort((frontier, -occ[frontier]))]
+
 
 
 class Rules:
@@ -704,6 +791,7 @@ class LearnerConfig:
     estimate_samples: int = 200
     merge_decimals: int | None = None
     log_every: int = 50
+    frontier: str = "accepting"
 
     def tau_of(self, method: str) -> float:
         """``A_safe``'s tolerance for a ``Q_p`` method."""
@@ -731,6 +819,8 @@ class LearnerConfig:
             (c.max_nodes is None or c.max_nodes >= 1,
              f"max_nodes = {c.max_nodes!r}: must be positive"),
             (isinstance(c.rules, Rules), f"rules = {c.rules!r}: must be a toolkit.learner.Rules"),
+            (c.frontier in ("state-mdp", "accepting"),
+             f"frontier = {c.frontier!r}: use 'state-mdp' or 'accepting'"),
         ):
             if not ok:
                 raise ModelError(msg)
@@ -777,36 +867,132 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
     200,000).
 
     ``rules``: a :class:`Rules` (default: the corrected rules; an extension point).
+    ``frontier``: what an unexpanded belief is worth while the learner explores:
+    ``"accepting"`` (default) 1, every unknown belief counts as accepting; ``"state-mdp"``
+    ``b . V(., q)`` with :func:`state_satisfaction` of the filter's model, a heuristic meant to
+    head the search for acceptance (on the localise task it verified lower than the default,
+    0.78 against 0.97 with 40 s of learning; an option for experiments).
 
     For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
     :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values
     (unless ``rules`` says otherwise: :attr:`Rules.delegate_unconstrained`).
     """
     t0 = time.perf_counter()
+    cfg = _configured(product, config, rng, options, "learn")
+    if _delegated(product, cfg):
+        emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
+        return _unconstrained(product, cfg, rng, progress, emit, t0)
+    return LearnerSession(product, cfg, rng=rng, progress=progress, _t0=t0).run(cfg.max_seconds)
+
+
+def _configured(product: Product, config: LearnerConfig | None, rng: Any,
+                options: dict[str, Any], what: str) -> LearnerConfig:
     if not isinstance(product, Product):
-        raise ModelError(f"learn needs a toolkit.product.Product, got {type(product).__name__}")
+        raise ModelError(f"{what} needs a toolkit.product.Product, got "
+                         f"{type(product).__name__}")
     try:
         cfg = dataclasses.replace(config or LearnerConfig(), **options)
     except TypeError as e:
-        raise ModelError(f"learn: {e}") from None
+        raise ModelError(f"{what}: {e}") from None
     check_rng(rng, ModelError)
-    cfg = cfg.resolved(float(product.model.discount))
-    emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
-    if is_trivial(product) and cfg.mode == "model-based" and cfg.filter_model == "given" \
-            and cfg.rules.delegate_unconstrained:
-        return _unconstrained(product, cfg, rng, progress, emit, t0)
-    auto = cfg.qp == "auto"
-    # "auto": two-discount values while the sampled graph is open (they need no closed loops),
-    # exact analysis once nothing unexpanded is reachable under the policy
-    L = _Learner(product, cfg, "two-discount" if auto else cfg.qp, rng)
-    # a value iteration stopped at residual `precision` is within precision/(1 - gamma) of its
-    # fixed point: differences below that are ties (broken toward progress)
-    L.tie = 2.0 * cfg.precision / (1.0 - float(product.model.discount))
-    L.g.add(np.asarray(L.f.p0, dtype=float)[None, :], np.array([product.initial_state]))
-    L.expand_nodes(np.array([0]))
-    run = _Run(L, cfg, auto, emit, t0)
-    run.iterate()
-    return run.finish()
+    return cfg.resolved(float(product.model.discount))
+
+
+def _delegated(product: Product, cfg: LearnerConfig) -> bool:
+    """Whether :func:`learn` hands the work to the unconstrained solver (formula ``true``)."""
+    return (is_trivial(product) and cfg.mode == "model-based" and cfg.filter_model == "given"
+            and cfg.rules.delegate_unconstrained)
+
+
+class LearnerSession:
+    """Algorithm 1 in rounds, for learn-verify-refine loops
+    (:func:`verification.refine.learn_verified`).
+
+    :meth:`run` learns for some seconds and returns a :class:`LearnResult` with the policy of
+    that moment; the next :meth:`run` continues from the same graph and values (the optimism
+    of exploration back on). :meth:`add_beliefs` records product beliefs -- the verifier's
+    counterexamples, where the policy's choices were not backed by a recorded belief -- and
+    makes them roots of the exploration. ``learn(product, ...)`` is one session with one round
+    of ``max_seconds``. The options are those of :func:`learn`; ``max_seconds`` there sizes
+    ``max_nodes`` (give the whole budget of the rounds).
+
+    >>> import numpy as np
+    >>> from automata.translator import translate
+    >>> from toolkit.domains import exact_landmark_gridworld
+    >>> from toolkit.product import product
+    >>> m = exact_landmark_gridworld(3, 3, hazard=((1, 1),), goal=((2, 2),), absorbing=((2, 2),))
+    >>> s = LearnerSession(product(m, translate("F (P(goal) > 0.5)")), max_seconds=10,
+    ...                    rng=np.random.default_rng(0))
+    >>> round(s.run(2.0).graph_satisfaction, 6)
+    1.0
+    """
+
+    def __init__(self, product: Product, config: LearnerConfig | None = None, *,
+                 rng: np.random.Generator, progress: Progress = None, _t0: float | None = None,
+                 **options: Any) -> None:
+        t0 = time.perf_counter() if _t0 is None else _t0
+        cfg = _configured(product, config, rng, options, "LearnerSession")
+        if _delegated(product, cfg):
+            raise ModelError("LearnerSession: the formula is true (no constraint); use learn(), "
+                             "which hands the work to the unconstrained solver")
+        self.product, self.config, self._t0 = product, cfg, t0
+        self._emit = _emitter(progress, cfg.max_iterations, cfg.max_seconds)
+        self._auto = cfg.qp == "auto"
+        # "auto": two-discount values while the sampled graph is open (they need no closed
+        # loops), exact analysis once nothing unexpanded is reachable under the policy
+        L = _Learner(product, cfg, "two-discount" if self._auto else cfg.qp, rng)
+        # a value iteration stopped at residual `precision` is within precision/(1 - gamma) of
+        # its fixed point: differences below that are ties (broken toward progress)
+        L.tie = 2.0 * cfg.precision / (1.0 - float(product.model.discount))
+        L.g.add(np.asarray(L.f.p0, dtype=float)[None, :], np.array([product.initial_state]))
+        L.expand_nodes(np.array([0]))
+        self._L = L
+        self._run: _Run | None = None
+
+    @property
+    def nodes(self) -> int:
+        """Recorded product beliefs so far."""
+        return int(self._L.g.n)
+
+    def run(self, seconds: float) -> LearnResult:
+        """Learn for about ``seconds`` more (80% exploring, the rest for the final values) and
+        return the result with the policy of this moment."""
+        if not seconds >= 0:  # 0: one iteration, then the final values
+            raise ModelError(f"seconds = {seconds!r}: must be non-negative")
+        if self._run is None:
+            # the first round counts from the session's start (the set-up is part of it)
+            self._run = _Run(self._L, self.config, self._auto, self._emit, self._t0)
+            self._run.explore_until = self._t0 + 0.8 * seconds
+            self._run.finish_by = self._t0 + seconds
+        else:
+            self._run.resume(seconds)
+        self._run.iterate()
+        return self._run.finish()
+
+    def add_beliefs(self, beliefs: np.ndarray, states: np.ndarray,
+                    weights: np.ndarray | None = None) -> int:
+        """Record the product beliefs ``(beliefs[k], states[k])``, expand them and make them
+        roots of the exploration (``weights``: how likely the policy reaches each; default
+        equal shares of 1). Returns how many were new nodes."""
+        L = self._L
+        B = np.atleast_2d(np.asarray(beliefs, dtype=float))
+        Q = np.asarray(states, dtype=np.int64).reshape(-1)
+        S = self.product.model.n_states
+        if B.shape[1] != S or B.shape[0] != Q.size:
+            raise ModelError(f"add_beliefs: {B.shape[0]} beliefs over {B.shape[1]} states and "
+                             f"{Q.size} automaton states; the model has {S} states")
+        if Q.size and (Q.min() < 0 or Q.max() >= self.product.ldba.n_states):
+            raise ModelError(f"add_beliefs: automaton states must lie in 0.."
+                             f"{self.product.ldba.n_states - 1}")
+        w = np.full(Q.size, 1.0 / max(1, Q.size)) if weights is None else \
+            np.asarray(weights, dtype=float).reshape(-1)
+        n_before = L.g.n
+        ids = L.g.add(B, Q)
+        L.expand_nodes(ids)
+        new = ~np.isin(ids, L.roots)
+        L.roots = np.concatenate([L.roots, ids[new]])
+        L.root_weights = np.concatenate([L.root_weights, w[new]])
+        return int(L.g.n - n_before)
 
 
 def _unconstrained(product: Product, cfg: LearnerConfig, rng: np.random.Generator,
@@ -842,11 +1028,27 @@ class _Run:
         self.converged = False
         self.it = 0
         self.current = 0
+        self.explore_until = t0 + 0.8 * cfg.max_seconds  # the rest is for the final values
+        self.finish_by = t0 + cfg.max_seconds
+        self.max_iterations = cfg.max_iterations
+
+    def resume(self, seconds: float) -> None:
+        """Continue after :meth:`finish` for ``seconds`` more (a :class:`LearnerSession`
+        round): optimism back on, the iteration counts on."""
+        L, now = self.L, time.perf_counter()
+        self.explore_until = now + 0.8 * seconds
+        self.finish_by = now + seconds
+        self.max_iterations = self.it + self.cfg.max_iterations
+        self.notes = []
+        self.converged = False
+        L.exploring, L.optimistic, L.use_proxy = True, True, False
+        if self.auto:
+            L.qp, L.tau = "two-discount", self.cfg.tau_of("two-discount")
 
     def iterate(self) -> None:
         L, cfg, g = self.L, self.cfg, self.L.g
         stable, last_sig, explored = 0, None, False
-        while self.it < cfg.max_iterations:
+        while self.it < self.max_iterations:
             self.it += 1
             L.update_qp()
             # while the graph still grows, a few sweeps (warm-started) steer the exploration;
@@ -875,7 +1077,7 @@ class _Run:
                     continue
                 self.converged = True
                 return
-            if elapsed > 0.8 * cfg.max_seconds:  # the rest of the budget is for the final values
+            if time.perf_counter() > self.explore_until:  # the rest is for the final values
                 self.notes.append(f"stopped after max_seconds = {cfg.max_seconds}")
                 return
             assert cfg.max_nodes is not None
@@ -943,7 +1145,7 @@ class _Run:
             L.use_proxy = True
             self.notes.append("not converged: unexpanded beliefs were valued like their "
                               "nearest expanded belief (an approximation; verify the policy)")
-        deadline = self.t0 + max(cfg.max_seconds, time.perf_counter() - self.t0 + 0.5)
+        deadline = max(self.finish_by, time.perf_counter() + 0.5)
         L.update_qp()  # the graph is fixed from here on, and Q_p with it
         for _ in range(100 * cfg.sweeps):
             self.residual = L.sweep()
@@ -1067,7 +1269,9 @@ def _make_policy(L: _Learner, qr_pair: np.ndarray, prune: str, patience: int, ta
         g.q[:N].copy(), qr_table, L.qp_table.copy(), att.copy(),
         qp=L.rules.name or L.qp, tau=tau, patience=patience, tie=L.tie,
         merge_decimals=L.g.decimals, info=info,
+        # the model is known: Q_p by exact lookahead at execution (toolkit.learned)
+        lookahead=L.mode == "model-based" and L.sampler.filter_kind == "given",
     )
 
 
-__all__ = ["LearnResult", "LearnerConfig", "Rules", "format_record", "learn"]
+__all__ = ["LearnResult", "LearnerConfig", "LearnerSession", "Rules", "format_record", "learn"]

@@ -107,12 +107,14 @@ class PolicyReport:
 def verify_policy(product: Product, policy: Any, *, rng: np.random.Generator,
                   max_seconds: float = 30.0, max_nodes: int = 200_000, runs: int = 1000,
                   horizon: int = 200, reward_runs: int = 500, learned: Any = None,
-                  epsilon: Any = "optimal") -> PolicyReport:
+                  epsilon: Any = "optimal", exact: VerificationResult | None = None
+                  ) -> PolicyReport:
     """Verify ``policy`` on ``product``: exact bounds within ``max_seconds`` (about 70% of it)
     and ``max_nodes``, then ``runs`` Monte Carlo runs of ``horizon`` steps and a discounted
     reward estimate from ``reward_runs`` runs (``runs = 0`` skips both). ``learned``, a
     :class:`toolkit.learner.LearnResult`, adds the learner's graph estimates beside the
-    verified figures. ``rng`` is the only source of randomness."""
+    verified figures. ``exact``: an exact verification of this policy already made (then
+    not repeated). ``rng`` is the only source of randomness."""
     from verification.exact import verify_exact
     from verification.montecarlo import verify_montecarlo
 
@@ -121,8 +123,9 @@ def verify_policy(product: Product, policy: Any, *, rng: np.random.Generator,
     if not max_seconds > 0:
         raise IltlError(f"max_seconds = {max_seconds!r}: must be positive")
     t0 = time.perf_counter()
-    exact = verify_exact(product, policy, epsilon=epsilon, max_nodes=max_nodes,
-                         max_seconds=0.7 * max_seconds, compare_max=False)
+    if exact is None:
+        exact = verify_exact(product, policy, epsilon=epsilon, max_nodes=max_nodes,
+                             max_seconds=0.7 * max_seconds, compare_max=False)
     mc = reward = None
     if runs > 0:
         mc_rng, r_rng = rng.spawn(2)
