@@ -24,8 +24,10 @@ Rewards are the model's expected immediate rewards ``R[a, s]`` (files with rewar
 from __future__ import annotations
 
 import dataclasses
+from bisect import bisect_right
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -46,8 +48,9 @@ from toolkit.policy import (
 from toolkit.product import Product
 
 
-class _RowSampler:
-    """Draws a column index from chosen rows of a row-stochastic matrix, vectorised."""
+class RowSampler:
+    """Draws a column index from chosen rows of a row-stochastic matrix, vectorised
+    (:meth:`sample`) or one at a time (:meth:`draw`)."""
 
     def __init__(self, m: Any) -> None:
         csr = sp.csr_array(m, dtype=float, copy=True)
@@ -68,6 +71,16 @@ class _RowSampler:
         idx = np.searchsorted(self.keys, rows + u, side="right")
         return self.cols[np.minimum(idx, self.last[rows])]
 
+    @cached_property
+    def _lists(self) -> tuple[list[float], list[int], list[int]]:
+        return self.keys.tolist(), self.cols.tolist(), self.last.tolist()
+
+    def draw(self, row: int, u: float) -> int:
+        """One column of ``row`` for one uniform number ``u`` (scalar, for one-at-a-time
+        callers such as tree search: no array is built)."""
+        keys, cols, last = self._lists
+        return cols[min(bisect_right(keys, row + u), last[row])]
+
 
 @dataclass(frozen=True)
 class Step:
@@ -83,9 +96,9 @@ class Simulator:
 
     def __init__(self, model: POMDP) -> None:
         self.model = model
-        self._T = [_RowSampler(m) for m in model.T]
-        self._Z = [_RowSampler(model.Z[a]) for a in range(model.n_actions)]
-        self._p0 = _RowSampler(model.p0[None, :])
+        self._T = [RowSampler(m) for m in model.T]
+        self._Z = [RowSampler(model.Z[a]) for a in range(model.n_actions)]
+        self._p0 = RowSampler(model.p0[None, :])
 
     def initial_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` hidden states drawn from ``p0``."""
