@@ -8,8 +8,8 @@ gap between the two:
 1. learn for a while (:class:`toolkit.learner.LearnerSession`);
 2. verify the policy of that moment exactly (:func:`verification.exact.verify_exact`): sound
    bounds ``[lower, upper]`` on *its* satisfaction probability, and the explored belief graph;
-3. stop when the bounds meet the learner's estimate -- ``upper - lower <= gap`` and ``lower >=
-   estimate - gap`` -- or the budget is spent;
+3. stop when the bounds meet the learner's estimate -- ``upper - lower <= gap`` and ``|lower -
+   estimate| <= gap`` -- or the budget is spent;
 4. otherwise take the **counterexamples** -- beliefs of the verified graph where the policy
    acted without a recorded belief of its own, ranked by how likely the policy reaches them
    times the satisfaction it does not prove there (``1 - lower`` at that node) -- add them to
@@ -82,7 +82,7 @@ class RefineRound:
 class RefineResult:
     """What :func:`learn_verified` returns: the policy with the best verified lower bound, its
     learner result and exact verification, every round, and why the loop stopped
-    (``"met"``: the verified lower bound met the estimate within ``gap``; ``"exact"``: nothing
+    (``"met"``: the verified bounds met the estimate within ``gap``; ``"exact"``: nothing
     left to explore or refine; ``"budget"``: time ran out)."""
 
     policy: LearnedPolicy
@@ -147,6 +147,8 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
         k = len(rounds) + 1
         learn_s = (FIRST_LEARN if k == 1 else LATER_LEARN) * max_seconds
         verify_s = (FIRST_VERIFY if k == 1 else LATER_VERIFY) * max_seconds
+        if k == 1:  # small budgets: the first verification gets up to half of it (5 s at most)
+            verify_s = max(verify_s, min(5.0, 0.5 * max_seconds))
         left = deadline - time.perf_counter()
         learn_s = min(learn_s, max(0.0, left - verify_s))
         res = (session.run(learn_s) if session is not None else
@@ -156,10 +158,12 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
         ver_s = max(1.0, min(verify_s, deadline - time.perf_counter()))
         ver = verify_exact(product, res.policy, max_seconds=ver_s, max_nodes=verify_nodes,
                            compare_max=False, on_graph=graphs.append)
-        if best is None or ver.lower > best[1].lower:
+        # the best verified lower bound; among equal ones the tighter verification
+        if best is None or (ver.lower, best[1].upper) > (best[1].lower, ver.upper):
             best = (res, ver)
-        # met: the verifier pins the policy's satisfaction and it reaches the estimate
-        met = ver.lower >= res.graph_satisfaction - gap and ver.upper - ver.lower <= gap
+        # met: the verifier pins the policy's satisfaction and it agrees with the estimate (an
+        # estimate below the verified figure means the learner has not found its way yet)
+        met = ver.upper - ver.lower <= gap and abs(ver.lower - res.graph_satisfaction) <= gap
         done = session is None or (res.converged and not ver.details.get("frontier"))
         cex = 0
         more = time.perf_counter() + MIN_ROUND * max_seconds < deadline
