@@ -141,7 +141,7 @@ def test_solve_refines_by_default_and_reports_each_round(tmp_path) -> None:
     printed satisfaction is the returned policy's (the best verified lower bound)."""
     summary = _solve_json(tmp_path, creeping_chain(), "G (b[s0] > 0.505)")
     rounds = summary["refine"]["rounds"]
-    assert rounds and summary["refine"]["stopped"] in ("met", "exact", "budget")
+    assert rounds and summary["refine"]["stopped"].split()[0] in ("met", "exact", "budget")
     for r in rounds:
         assert 0.0 <= r["lower"] <= r["upper"] <= 1.0
     assert summary["satisfaction"]["lower"] == max(r["lower"] for r in rounds)

@@ -3,6 +3,7 @@ learner session and the learn-verify-refine loop (issue 12)."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -167,6 +168,31 @@ def test_batched_lookup_equals_node_of(grid_policy: tuple[Product, LearnedPolicy
             for b, q, x in zip(B, Q, L, strict=True)]
     assert got.tolist() == want
     assert (got[:40] >= 0).all()
+
+
+def test_records_batch_equals_records(grid_policy: tuple[Product, LearnedPolicy]) -> None:
+    P, pol = grid_policy
+    rng = np.random.default_rng(6)
+    B = np.concatenate([pol.node_beliefs[:30], rng.dirichlet(np.ones(P.model.n_states),
+                                                                size=10)])
+    Q = np.concatenate([pol.node_q[:30], np.full(10, P.initial_state)])
+    got = pol.records_batch(B, Q)
+    assert got.tolist() == [pol.records(b, int(q)) for b, q in zip(B, Q, strict=True)]
+    assert got.any() and not got.all()
+
+
+def test_two_discount_lookahead_adds_the_step(grid_policy: tuple[Product, LearnedPolicy]) -> None:
+    """With two-discount Q_p the lookahead is the scheme's step on top of the expectation:
+    at a non-accepting q, gamma times it (the learner's ``gamma``)."""
+    P, pol = grid_policy
+    assert pol.qp == "two-discount" and not P.is_accepting(P.initial_state)
+    b = P.initial_belief[None, :]
+    Q, L = np.array([P.initial_state]), P.letters(b)
+    exact = dataclasses.replace(pol, qp="exact")
+    A = P.n_model_actions
+    np.testing.assert_allclose(pol.lookahead_batch(b, Q, L)[0, :A],
+                               pol.info["gamma"] * exact.lookahead_batch(b, Q, L)[0, :A],
+                               rtol=1e-12)
 
 
 @settings(max_examples=40, deadline=None)

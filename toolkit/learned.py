@@ -289,6 +289,14 @@ class LearnedPolicy:
             letter = int(self.product.letters(np.asarray(b, dtype=float)[None, :])[0])
         return self._index.get(node_key(b, q, letter, self.merge_decimals))
 
+    def records_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """:meth:`records` for many product beliefs at once (a boolean mask)."""
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        node = self._lookup(B, np.asarray(Q), self.product.letters(B))
+        out = node >= 0
+        out[out] = self._expanded[node[out]]
+        return out
+
     def records(self, b: np.ndarray, q: int) -> bool:
         """Whether ``(b, q)`` falls on a recorded node that the learner expanded (the policy
         then acts on that node's own values)."""
@@ -391,7 +399,17 @@ class LearnedPolicy:
             if rows.size:
                 sub = self.lookahead_batch(B[rows], np.full(rows.size, dst), letters[rows])
                 out[rows, A + k] = np.nanmax(sub, axis=1)
-        return out
+        return self._step_value(out, Q)
+
+    def _step_value(self, expected: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Two-discount ``Q_p`` (the learner's scheme): the step's reward ``1 - gamma_B`` and
+        discount ``gamma_B`` at accepting ``q``, ``0`` and ``gamma`` elsewhere, on top of the
+        expected successor value; exact ``Q_p`` is the expectation itself."""
+        if self.qp != "two-discount" or "gamma_b" not in self.info:
+            return expected
+        acc = np.asarray(self.product.is_accepting(np.asarray(Q)), dtype=bool)[:, None]
+        gb, g = float(self.info["gamma_b"]), float(self.info["gamma"])
+        return np.where(acc, (1.0 - gb) + gb * expected, g * expected)
 
     def leaf_values(self, B: np.ndarray, Q: np.ndarray | int, letters: np.ndarray) -> np.ndarray:
         """``V_p`` at the product beliefs ``(B[k], Q[k])`` with labels ``letters``: 0 where the
@@ -774,24 +792,29 @@ class _Execution:
         c2 = 0 if q2 in self.accepting else min(int(c) + 1, self.k)
         return (c2, q2, bb2, budget)
 
-    def prefetch(self, mems: list[Hashable]) -> None:
+    def prefetch(self, mems: list[Hashable], beliefs: np.ndarray | None = None) -> None:
         """Make the first choice of each memory in one batch (the lookahead is batched); the
-        memo then serves :meth:`resolve` (epsilon-chains may still decide one by one)."""
+        memo then serves :meth:`resolve` (epsilon-chains may still decide one by one).
+        ``beliefs``: the beliefs to decide at, row by row (default: the memories' own)."""
         want: dict[tuple[Any, ...], tuple[int, bytes, int, int]] = {}
-        for m in mems:
+        rows: dict[tuple[Any, ...], int] = {}
+        for r, m in enumerate(mems):
             c, q, bb, budget = cast(_Memory, m)
             c = 0 if q in self.accepting else int(c)
             key = (q, bb, c >= self.k, budget)
             if key not in self.chosen:
                 want[key] = (q, bb, c, budget)
+                rows.setdefault(key, r)
         if len(want) < 2:
             return
         items = list(want.items())
-        B = np.stack([np.frombuffer(v[1], dtype=np.float64) for _, v in items])
+        B = (np.stack([np.frombuffer(v[1], dtype=np.float64) for _, v in items])
+             if beliefs is None else np.asarray(beliefs, dtype=float)[[rows[k] for k, _ in items]])
         Q = np.array([v[0] for _, v in items], dtype=np.int64)
         letters = self.product.letters(B)
-        for (_, v), x in zip(items, letters, strict=True):
-            self.letters.setdefault(v[1], int(x))
+        if beliefs is None:
+            for (_, v), x in zip(items, letters, strict=True):
+                self.letters.setdefault(v[1], int(x))
         vals = self.policy.values_batch(B, Q, letters)
         for k, ((key, (q, _, c, budget)), got) in enumerate(zip(items, vals, strict=True)):
             self.chosen[key] = self.policy.decide(B[k], q, c, int(letters[k]), budget,
@@ -803,7 +826,8 @@ class _Execution:
 
     def act_policy_batch(self, B: np.ndarray, Q: np.ndarray, mems: list[Hashable]) -> list[int]:
         self.prefetch([(0 if q in self.accepting else m[0], int(q), self.key(b), m[3])
-                       for b, q, m in zip(B, Q, cast(list[_Memory], mems), strict=True)])
+                       for b, q, m in zip(B, Q, cast(list[_Memory], mems), strict=True)],
+                      beliefs=B)
         return [self.act_policy(b, int(q), m) for b, q, m in zip(B, Q, mems, strict=True)]
 
     def act_verifier(self, b: np.ndarray, q: int, m: Hashable) -> int:

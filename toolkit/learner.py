@@ -511,7 +511,9 @@ class _Learner:
         arrs = self.arrays()
         heur = None
         if self.optimistic and self.vp_state is not None:
-            heur = np.einsum("ns,ns->n", g.B[:g.n], self.vp_state[:, g.q[:g.n]].T)
+            qs = g.q[:g.n]
+            heur = np.einsum("ns,ns->n", g.B[:g.n], self.vp_state[:, np.maximum(qs, 0)].T)
+            heur[qs < 0] = 0.0  # the rejecting sink
         mdp, choice_of_pair, pair_of_choice = _graph_mdp(
             g, arrs, self.optimistic, self.proxy if self.use_proxy else None, heur)
         N = g.n
@@ -973,7 +975,8 @@ class LearnerSession:
                     weights: np.ndarray | None = None) -> int:
         """Record the product beliefs ``(beliefs[k], states[k])``, expand them and make them
         roots of the exploration (``weights``: how likely the policy reaches each; default
-        equal shares of 1). Returns how many were new nodes."""
+        equal shares of 1). Returns how many of them were new nodes (their successors, recorded
+        by the expansion, not counted)."""
         L = self._L
         B = np.atleast_2d(np.asarray(beliefs, dtype=float))
         Q = np.asarray(states, dtype=np.int64).reshape(-1)
@@ -988,11 +991,12 @@ class LearnerSession:
             np.asarray(weights, dtype=float).reshape(-1)
         n_before = L.g.n
         ids = L.g.add(B, Q)
+        added = int(np.unique(ids[ids >= n_before]).size)  # before expansion adds successors
         L.expand_nodes(ids)
         new = ~np.isin(ids, L.roots)
         L.roots = np.concatenate([L.roots, ids[new]])
         L.root_weights = np.concatenate([L.root_weights, w[new]])
-        return int(L.g.n - n_before)
+        return added
 
 
 def _unconstrained(product: Product, cfg: LearnerConfig, rng: np.random.Generator,
@@ -1156,7 +1160,8 @@ class _Run:
         assert cfg.patience is not None
         policy = _make_policy(L, qr_pair, cfg.prune, cfg.patience, L.tau,
                               {"mode": cfg.mode, "filter_model": L.sampler.filter_kind,
-                               "samples": cfg.samples, "epsilon": cfg.epsilon})
+                               "samples": cfg.samples, "epsilon": cfg.epsilon,
+                               "gamma": cfg.gamma, "gamma_b": cfg.gamma_b})
         rec = _record(L, self.it, self.residual, time.perf_counter() - self.t0, qr_pair)
         self.history.append(rec)
         self.emit(rec)

@@ -91,6 +91,7 @@ class RefineResult:
     rounds: tuple[RefineRound, ...]
     stopped: str
     seconds: float
+    best_round: int = 1  # the round whose policy is returned
 
     @property
     def lower(self) -> float:
@@ -103,9 +104,9 @@ class RefineResult:
         return float(self.verified.upper)
 
     def summary(self) -> str:
-        best = max(self.rounds, key=lambda r: r.lower)
         return (f"learn-verify-refine: {len(self.rounds)} rounds in {self.seconds:.1f} s, "
-                f"stopped: {self.stopped}; returned the policy of round {best.round}: verified "
+                f"stopped: {self.stopped}; returned the policy of round {self.best_round}: "
+                "verified "
                 f"satisfaction in [{self.lower:.4f}, {self.upper:.4f}] (sound bounds), learner's "
                 f"estimate {self.learned.graph_satisfaction:.4f} (on its graph)")
 
@@ -142,6 +143,7 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
     deadline = t0 + max_seconds
     rounds: list[RefineRound] = []
     best: tuple[LearnResult, VerificationResult] | None = None
+    best_round = 1
     stopped = "budget"
     while True:
         k = len(rounds) + 1
@@ -158,12 +160,12 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
         ver_s = max(1.0, min(verify_s, deadline - time.perf_counter()))
         ver = verify_exact(product, res.policy, max_seconds=ver_s, max_nodes=verify_nodes,
                            compare_max=False, on_graph=graphs.append)
-        # the best verified lower bound; among equal ones the tighter verification
-        if best is None or (ver.lower, best[1].upper) > (best[1].lower, ver.upper):
-            best = (res, ver)
         # met: the verifier pins the policy's satisfaction and it agrees with the estimate (an
         # estimate below the verified figure means the learner has not found its way yet)
         met = ver.upper - ver.lower <= gap and abs(ver.lower - res.graph_satisfaction) <= gap
+        # the best verified lower bound; among equal ones the later round (it learned more)
+        if best is None or ver.lower >= best[1].lower:
+            best, best_round = (res, ver), k
         done = session is None or (res.converged and not ver.details.get("frontier"))
         cex = 0
         more = time.perf_counter() + MIN_ROUND * max_seconds < deadline
@@ -178,12 +180,14 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
             progress(rnd)
         if met or done:
             stopped = "met" if met else "exact"
+            if best_round != k:  # an earlier round's policy verified higher: that one returns
+                stopped += f" (round {k}; round {best_round} verified higher and is returned)"
             break
         if not more:
             break
     assert best is not None
     return RefineResult(best[0].policy, best[0], best[1], tuple(rounds), stopped,
-                        time.perf_counter() - t0)
+                        time.perf_counter() - t0, best_round)
 
 
 def counterexamples(graph: BeliefGraph, policy: LearnedPolicy,
@@ -204,18 +208,33 @@ def counterexamples(graph: BeliefGraph, policy: LearnedPolicy,
     lower = _node_lower(graph)
     score = reach * (1.0 - lower)
     score[graph.automaton_states < 0] = 0.0
-    out: list[int] = []
-    for i in np.argsort(-score, kind="stable"):
-        if score[i] <= 0 or len(out) >= limit:
-            break
-        b, q = graph.belief(int(i)), int(graph.automaton_states[i])
-        if not policy.records(b, q):
-            out.append(int(i))
-    if not out:
+    order = np.argsort(-score, kind="stable")
+    order = order[score[order] > 0][:20 * limit]  # the candidates, checked in one batch
+    if order.size == 0:
         return empty
-    idx = np.asarray(out, dtype=np.int64)
+    B, Q = _acting_beliefs(graph, order)
+    keep = ~policy.records_batch(B, Q)
+    # one entry per product belief, the most important first
+    _, first = np.unique(np.column_stack([Q[keep], B[keep]]), axis=0, return_index=True)
+    pick = np.flatnonzero(keep)[np.sort(first)][:limit]
+    if pick.size == 0:
+        return empty
+    w = score[order[pick]]
+    return B[pick], Q[pick], w / w.sum()
+
+
+def _acting_beliefs(graph: BeliefGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The product beliefs where the policy acted at nodes ``idx``: a learned policy's own
+    tracked ``(b, q)`` (its memory; with the epsilon-moves left to the verifier, the
+    verifier's ``q`` may differ from it), else the node's."""
     B = np.asarray(graph.beliefs[idx].toarray())
-    return B, graph.automaton_states[idx].astype(np.int64), score[idx] / score[idx].sum()
+    Q = graph.automaton_states[idx].astype(np.int64)
+    for k, i in enumerate(idx):
+        m = graph.memories[int(i)]
+        if isinstance(m, tuple) and len(m) == 4 and isinstance(m[2], bytes):
+            B[k] = np.frombuffer(m[2], dtype=np.float64)
+            Q[k] = int(m[1])
+    return B, Q
 
 
 def _occupancy(graph: BeliefGraph, discount: float = 0.99, steps: int = 500) -> np.ndarray:
