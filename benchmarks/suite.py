@@ -52,6 +52,7 @@ from toolkit.domains.suite import (
     tag_safe_reference,
 )
 from toolkit.evaluate import discounted_return
+from toolkit.learner import LearnerConfig
 from toolkit.model import POMDP
 from toolkit.pomcp import POMCP
 from toolkit.product import Product, product
@@ -110,9 +111,8 @@ def _learner_row(P: Product, args: argparse.Namespace, rng: np.random.Generator,
     row.update(seconds=secs, estimate=float(res.learned.graph_satisfaction),
                rounds=len(res.rounds), stopped=res.stopped, learner_beliefs=res.learned.nodes)
     if options.get("filter_model") == "estimated":
-        cfg_samples = 200  # LearnerConfig.estimate_samples, the estimate's draws per (s, a)
-        m = P.model
-        row["simulator_steps"] = int(m.n_states * m.n_actions * cfg_samples
+        m = P.model  # the estimate's draws per (s, a), then the learner's own
+        row["simulator_steps"] = int(m.n_states * m.n_actions * LearnerConfig().estimate_samples
                                      + res.learned.records)
     return row
 

@@ -93,6 +93,12 @@ def test_lookahead_never_below_the_graph_values(
     assert equal > 0
 
 
+def _node_index(pol: LearnedPolicy, letters: np.ndarray) -> dict[Any, int]:
+    """The recorded nodes by :func:`node_key`, a dict (the last node of a key wins)."""
+    return {node_key(b, int(q), int(x), pol.merge_decimals): i for i, (b, q, x) in
+            enumerate(zip(pol.node_beliefs, pol.node_q, letters, strict=True))}
+
+
 def _reference_lookahead(P: Product, pol: LearnedPolicy, b: np.ndarray, q: int) -> np.ndarray:
     """Q_p by one step of lookahead, written out with the dense Bayes update and brute-force
     nearest neighbours (model actions only)."""
@@ -101,6 +107,7 @@ def _reference_lookahead(P: Product, pol: LearnedPolicy, b: np.ndarray, q: int) 
     q2 = int(ldba.step_batch(np.array([q]), P.letters(b[None, :]))[0])
     expanded = ~np.isnan(pol.node_qp).all(axis=1)
     node_letters = P.letters(pol.node_beliefs)
+    index = _node_index(pol, node_letters)
     out = np.zeros(P.n_model_actions)
     for a in range(P.n_model_actions):
         succ = successors(P.model, b, a)
@@ -114,7 +121,7 @@ def _reference_lookahead(P: Product, pol: LearnedPolicy, b: np.ndarray, q: int) 
             if q3 in universal:
                 out[a] += p
                 continue
-            node = pol._index.get(node_key(b2, q2, x, pol.merge_decimals))
+            node = index.get(node_key(b2, q2, x, pol.merge_decimals))
             if node is None or not expanded[node]:
                 same = np.flatnonzero(expanded & (pol.node_q == q2) & (node_letters == x))
                 if same.size == 0:
@@ -164,10 +171,28 @@ def test_batched_lookup_equals_node_of(grid_policy: tuple[Product, LearnedPolicy
     Q = np.concatenate([pol.node_q[:40], np.full(20, P.initial_state)])
     L = P.letters(B)
     got = pol._lookup(B, Q, L)
-    want = [pol._index.get(node_key(b, int(q), int(x), pol.merge_decimals), -1)
+    index = _node_index(pol, P.letters(pol.node_beliefs))
+    want = [index.get(node_key(b, int(q), int(x), pol.merge_decimals), -1)
             for b, q, x in zip(B, Q, L, strict=True)]
     assert got.tolist() == want
     assert (got[:40] >= 0).all()
+    assert [pol.node_of(b, int(q), int(x)) for b, q, x in zip(B, Q, L, strict=True)] == [
+        None if w < 0 else w for w in want]
+
+
+def test_equal_keys_resolve_to_the_last_node(grid_policy: tuple[Product, LearnedPolicy]) -> None:
+    """Two recorded nodes with one key: the later one is found (a dict keyed by node_key,
+    built in node order, keeps the last)."""
+    P, pol = grid_policy
+    n = pol.node_beliefs.shape[0]
+    dup = dataclasses.replace(
+        pol, node_beliefs=np.concatenate([pol.node_beliefs, pol.node_beliefs[:1]]),
+        node_q=np.append(pol.node_q, pol.node_q[0]),
+        node_qr=np.concatenate([pol.node_qr, pol.node_qr[:1]]),
+        node_qp=np.concatenate([pol.node_qp, pol.node_qp[:1]]),
+        node_attractor=np.append(pol.node_attractor, pol.node_attractor[0]))
+    assert pol.node_of(pol.node_beliefs[0], int(pol.node_q[0])) == 0
+    assert dup.node_of(pol.node_beliefs[0], int(pol.node_q[0])) == n
 
 
 def test_records_batch_equals_records(grid_policy: tuple[Product, LearnedPolicy]) -> None:

@@ -43,8 +43,9 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import scipy.sparse as sp
 
-from toolkit.belief import bayes_actions, update_rows
+from toolkit.belief import bayes_actions, sparse_successors, update_rows
 from toolkit.errors import ModelError
 from toolkit.model import POMDP
 from toolkit.policy import AlphaVectorPolicy, Controller, PolicyError
@@ -153,16 +154,12 @@ class _Group:
     dimensions of belief spaces, and beliefs are sparse)."""
 
     def __init__(self, idx: np.ndarray, beliefs: np.ndarray) -> None:
-        import scipy.sparse as sp
-
         self.idx = idx
         self.C = sp.csr_array(beliefs[idx]).T.tocsr()  # (S, n)
         self.sq = np.einsum("ns,ns->n", beliefs[idx], beliefs[idx])
 
     def nearest(self, B: np.ndarray) -> np.ndarray:
         """The node index nearest to each row of ``B``."""
-        import scipy.sparse as sp
-
         out = np.empty(B.shape[0], dtype=np.int64)
         step = max(1, 2_000_000 // max(1, self.idx.size))
         for start in range(0, B.shape[0], step):
@@ -253,11 +250,6 @@ class LearnedPolicy:
     # -- lookup --------------------------------------------------------------------------------
 
     @cached_property
-    def _index(self) -> dict[tuple[int, int, bytes], int]:
-        return {node_key(b, q, lab, self.merge_decimals): i for i, (b, q, lab) in enumerate(
-            zip(self.node_beliefs, self.node_q, self._node_letters, strict=True))}
-
-    @cached_property
     def _groups(self) -> dict[tuple[int, int], _Group]:
         """Recorded expanded nodes by ``(q, letter)`` (letter ``-1``: any), for the nearest
         recorded belief."""
@@ -285,9 +277,11 @@ class LearnedPolicy:
 
     def node_of(self, b: np.ndarray, q: int, letter: int | None = None) -> int | None:
         """The recorded node of ``(b, q)`` (same label, equal after rounding), or None."""
+        b = np.asarray(b, dtype=float)[None, :]
         if letter is None:
-            letter = int(self.product.letters(np.asarray(b, dtype=float)[None, :])[0])
-        return self._index.get(node_key(b, q, letter, self.merge_decimals))
+            letter = int(self.product.letters(b)[0])
+        node = int(self._lookup(b, np.array([q]), np.array([letter]))[0])
+        return node if node >= 0 else None
 
     def records_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """:meth:`records` for many product beliefs at once (a boolean mask)."""
@@ -300,8 +294,7 @@ class LearnedPolicy:
     def records(self, b: np.ndarray, q: int) -> bool:
         """Whether ``(b, q)`` falls on a recorded node that the learner expanded (the policy
         then acts on that node's own values)."""
-        node = self.node_of(b, q)
-        return node is not None and bool(self._expanded[node])
+        return bool(self.records_batch(np.asarray(b, dtype=float)[None, :], np.array([q]))[0])
 
     def _vector_values(self, b: np.ndarray, q: int, letter: int) -> np.ndarray:
         """``Q_r(b, q, a)`` for every product action from the vectors tagged ``(q, a, L(b))``."""
@@ -378,14 +371,10 @@ class LearnedPolicy:
         successors, labelled together) and the leaves valued by :meth:`leaf_values`; for an
         epsilon-move to ``q_k``, the best lookahead value at ``(b, q_k)``. ``nan`` where an
         action is not enabled."""
-        from toolkit.belief import bayes_actions, sparse_successors
-
         prod = self.product
         n, A = B.shape[0], prod.n_model_actions
         out = np.full((n, prod.n_actions), np.nan)
-        live = np.flatnonzero(Q != SINK)
-        Q2 = np.full(n, SINK, dtype=np.int64)
-        Q2[live] = prod.ldba.step_batch(Q[live], letters[live])
+        Q2 = prod.ldba.step_batch(Q, letters)  # the sink (q < 0) stays the sink
         acts = bayes_actions(prod.model)
         for a in range(A):
             succ = sparse_successors(B, acts[a], flush=False)
@@ -422,12 +411,10 @@ class LearnedPolicy:
         out = np.zeros(n)
         if n == 0:
             return out
-        live = np.flatnonzero(Q != SINK)
-        nxt = np.full(n, SINK, dtype=np.int64)
-        nxt[live] = self.product.ldba.step_batch(Q[live], letters[live])
-        dead, universal = self._verdicts
-        out[np.isin(nxt, list(universal))] = 1.0
-        rest = np.flatnonzero((nxt != SINK) & ~np.isin(nxt, list(dead | universal)))
+        nxt = self.product.ldba.step_batch(Q, letters)  # the sink (q < 0) stays the sink
+        verdict = np.where(nxt >= 0, self._verdicts[np.maximum(nxt, 0)], 0.0)
+        out[verdict == 1.0] = 1.0
+        rest = np.flatnonzero(np.isnan(verdict))
         node = self._lookup(B[rest], Q[rest], letters[rest])
         hit = node >= 0
         hit[hit] = self._expanded[node[hit]]
@@ -451,7 +438,8 @@ class LearnedPolicy:
         if keys.size == 0 or B.shape[0] == 0:
             return np.full(B.shape[0], -1, dtype=np.int64)
         want = _key_rows(B, Q, letters, self.merge_decimals)
-        pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+        # the last node of equal keys (stable order): the one a later record would overwrite
+        pos = np.maximum(np.searchsorted(keys, want, side="right") - 1, 0)
         return np.where(keys[pos] == want, order[pos], -1)
 
     @cached_property
@@ -469,9 +457,14 @@ class LearnedPolicy:
             if qp.size else np.zeros(qp.shape[0])
 
     @cached_property
-    def _verdicts(self) -> tuple[frozenset[int], frozenset[int]]:
+    def _verdicts(self) -> np.ndarray:
+        """Per automaton state: 0 if dead (no run accepts), 1 if universal (every run
+        accepts), ``nan`` where the word decides."""
         ldba = self.product.ldba
-        return frozenset(ldba.dead_states()), frozenset(ldba.universal_states)
+        out = np.full(ldba.n_states, np.nan)
+        out[sorted(ldba.dead_states())] = 0.0
+        out[sorted(ldba.universal_states)] = 1.0
+        return out
 
     def loss_units(self, qp: np.ndarray) -> np.ndarray:
         """What each product action costs of the loss budget: its deficit ``max Q_p - Q_p(a)``

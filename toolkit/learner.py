@@ -322,10 +322,11 @@ def state_satisfaction(product: Product) -> np.ndarray:
 
     model, ldba = product.model, product.ldba
     S, nq, A = model.n_states, ldba.n_states, product.n_model_actions
-    letters = product.letters(np.eye(S)) if S <= 4096 else np.concatenate(
-        [product.letters(np.eye(S)[k:k + 1024]) for k in range(0, S, 1024)])
+    # the point masses' labels, 1024 at a time (never the whole S x S identity)
+    letters = np.concatenate([product.letters(np.eye(min(1024, S - k), S, k))
+                              for k in range(0, S, 1024)])
     eps = [product.epsilon_actions_at(q) for q in range(nq)]
-    n_ch = np.array([A + len(eps[q]) for _ in range(S) for q in range(nq)] + [1])
+    n_ch = np.append(np.tile([A + len(e) for e in eps], S), 1)
     row_start = np.concatenate([[0], np.cumsum(n_ch)]).astype(np.int64)
     sink = S * nq
     rows, cols, vals = [np.array([row_start[sink]])], [np.array([sink])], [np.ones(1)]
@@ -906,6 +907,16 @@ def _delegated(product: Product, cfg: LearnerConfig) -> bool:
             and cfg.rules.delegate_unconstrained)
 
 
+def delegated(product: Product, config: LearnerConfig | None = None, **options: Any) -> bool:
+    """Whether :func:`learn` with these options hands the work to the unconstrained solver
+    (the formula ``true`` in model-based mode); :class:`LearnerSession` refuses those."""
+    try:
+        cfg = dataclasses.replace(config or LearnerConfig(), **options)
+    except TypeError as e:
+        raise ModelError(f"learn: {e}") from None
+    return _delegated(product, cfg)
+
+
 class LearnerSession:
     """Algorithm 1 in rounds, for learn-verify-refine loops
     (:func:`verification.refine.learn_verified`).
@@ -1279,4 +1290,5 @@ def _make_policy(L: _Learner, qr_pair: np.ndarray, prune: str, patience: int, ta
     )
 
 
-__all__ = ["LearnResult", "LearnerConfig", "LearnerSession", "Rules", "format_record", "learn"]
+__all__ = ["LearnResult", "LearnerConfig", "LearnerSession", "Rules", "delegated", "format_record",
+           "learn"]

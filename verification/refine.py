@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from toolkit.checks import check_rng
 from toolkit.errors import IltlError
 from toolkit.learned import LearnedPolicy
-from toolkit.learner import LearnerConfig, LearnerSession, LearnResult, learn
+from toolkit.learner import LearnerConfig, LearnerSession, LearnResult, delegated, learn
 from toolkit.product import Product
 from verification.exact import BeliefGraph, verify_exact
 from verification.mdp import chain_buchi_probability, max_buchi
@@ -133,13 +133,8 @@ def learn_verified(product: Product, config: LearnerConfig | None = None, *,
         raise IltlError(f"gap = {gap!r}: must lie in [0, 1)")
     learn_rng, _ = rng.spawn(2)
     opts = dict(options, max_seconds=max_seconds)
-    try:
-        session: LearnerSession | None = LearnerSession(
-            product, config, rng=learn_rng, progress=learner_progress, **opts)
-    except IltlError as e:
-        if "formula is true" not in str(e):
-            raise
-        session = None
+    session = None if delegated(product, config, **opts) else LearnerSession(
+        product, config, rng=learn_rng, progress=learner_progress, **opts)
     deadline = t0 + max_seconds
     rounds: list[RefineRound] = []
     best: tuple[LearnResult, VerificationResult] | None = None

@@ -46,6 +46,7 @@ from toolkit.domains._common import (
     check_int,
     check_probability,
     check_real,
+    grid_moves,
 )
 from toolkit.errors import ModelError
 from toolkit.model import POMDP
@@ -149,24 +150,14 @@ def _flat(cells: Iterable[Cell], w: int) -> np.ndarray:
     return np.array([y * w + x for x, y in cells], dtype=np.int64)
 
 
-def _step(w: int, h: int, dx: int, dy: int) -> tuple[np.ndarray, np.ndarray]:
-    """For every cell, the index of the cell ``(dx, dy)`` away and whether it is in the grid."""
-    idx = np.arange(w * h)
-    xp, yp = idx % w + dx, idx // w + dy
-    return yp * w + xp, (xp >= 0) & (xp < w) & (yp >= 0) & (yp < h)
-
-
 def _neighbour_spread(w: int, h: int) -> sp.csr_array:
     """The 4-neighbourhood adjacency, normalised per row (where a slip or a wrong reading goes);
     rows without neighbours (1 x 1) stay put."""
     n = w * h
     idx = np.arange(n)
-    nb_rows, nb_cols = [], []
-    for dx, dy in MOVES[:4]:
-        target, ok = _step(w, h, dx, dy)
-        nb_rows.append(idx[ok])
-        nb_cols.append(target[ok])
-    rows, cols = np.concatenate(nb_rows), np.concatenate(nb_cols)
+    target, inside = grid_moves(w, h, MOVES[:4])
+    rows = np.concatenate([idx[ok] for ok in inside])
+    cols = np.concatenate([t[ok] for t, ok in zip(target, inside, strict=True)])
     deg = np.bincount(rows, minlength=n).astype(float)
     lonely = idx[deg == 0]
     return sp.csr_array(
@@ -188,9 +179,8 @@ def _transitions(w: int, h: int, spread: sp.csr_array, p_slip: float,
     moving[absorbing] = 0.0
     keep, trap = sp.diags_array(moving), sp.diags_array(1.0 - moving)
     T = []
-    for dx, dy in MOVES:
-        target, ok = _step(w, h, dx, dy)
-        intended = sp.csr_array((np.ones(n), (idx, np.where(ok, target, idx))), shape=(n, n))
+    for target in grid_moves(w, h, MOVES)[0]:  # blocked moves stay in place
+        intended = sp.csr_array((np.ones(n), (idx, target)), shape=(n, n))
         Ta = keep @ ((1.0 - p_slip) * intended + p_slip * spread) + trap
         Ta = sp.csr_array(Ta)
         Ta.eliminate_zeros()

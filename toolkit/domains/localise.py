@@ -52,12 +52,11 @@ from toolkit.domains._common import (
     check_real,
     grid_moves,
 )
+from toolkit.domains.gridworld import ACTIONS, MOVES  # the drone moves as the grid robot
 from toolkit.errors import ModelError
 from toolkit.model import POMDP
 from toolkit.policy import BeliefPolicy
 
-ACTIONS = ("north", "south", "east", "west", "stay")
-MOVES = ((0, 1), (0, -1), (1, 0), (-1, 0), (0, 0))
 OBSERVATIONS = ("none", "here", "north", "south", "east", "west")
 
 #: Largest grid (cells); the model has cells^2 states.
