@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 from typing import Any
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import toolkit.learned as learned_mod
 from automata.translator import translate
 from toolkit.belief import BayesAction, successors
 from toolkit.domains import exact_landmark_gridworld, gridworld
@@ -221,8 +223,8 @@ def test_two_discount_lookahead_adds_the_step(grid_policy: tuple[Product, Learne
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(2, 30), st.integers(2, 12), st.integers(0, 2**32 - 1))
-def test_nearest_is_the_euclidean_nearest(n: int, S: int, seed: int) -> None:
+@given(st.integers(2, 30), st.integers(2, 12), st.integers(0, 2**32 - 1), st.booleans())
+def test_nearest_is_the_euclidean_nearest(n: int, S: int, seed: int, dense: bool) -> None:
     rng = np.random.default_rng(seed)
     C = rng.dirichlet(np.ones(S), size=n)
     C[rng.random((n, S)) < 0.3] = 0.0  # sparse beliefs
@@ -230,10 +232,64 @@ def test_nearest_is_the_euclidean_nearest(n: int, S: int, seed: int) -> None:
     beliefs = np.zeros((n + 7, S))
     beliefs[idx] = C
     X = rng.dirichlet(np.ones(S), size=9)
-    got = _Group(idx, beliefs).nearest(X)
+    with mock.patch.object(learned_mod, "_DENSE_GROUP", 10**9 if dense else 0):
+        grp = _Group(idx, beliefs)
+    assert isinstance(grp.C, np.ndarray) == dense
+    got = grp.nearest(X)
     d = ((X[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
     best = d.min(axis=1)
     assert np.allclose(d[np.arange(9), got - 7], best, atol=1e-12)
+
+
+def _recorded_values_by_hand(pol: LearnedPolicy, b: np.ndarray, q: int, letter: int
+                             ) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """The module docstring's rule, one belief at a time, by brute force: an expanded recorded
+    node's own values; else the vectors tagged (q, a, letter), with the nearest expanded node
+    of the same q (same label preferred) filling Q_r where no vector exists and giving Q_p and
+    the attractor. All the answers of nodes tied for nearest (to 1e-12)."""
+    nA = pol.product.n_actions
+    expanded = ~np.isnan(pol.node_qp).all(axis=1)
+    key = node_key(b, q, letter, pol.merge_decimals)
+    letters = pol.product.letters(pol.node_beliefs)
+    same = [i for i in range(pol.node_q.size)
+            if node_key(pol.node_beliefs[i], int(pol.node_q[i]), int(letters[i]),
+                        pol.merge_decimals) == key]
+    if same and expanded[same[-1]]:
+        i = same[-1]
+        return [(pol.node_qr[i], pol.node_qp[i], int(pol.node_attractor[i]))]
+    qr = np.full(nA, -np.inf)
+    for k in range(pol.alphas.shape[0]):
+        if pol.alpha_q[k] == q and pol.alpha_label[k] == letter:
+            a = int(pol.alpha_action[k])
+            qr[a] = max(qr[a], float(pol.alphas[k] @ b))
+    cand = np.flatnonzero(expanded & (pol.node_q == q) & (letters == letter))
+    if cand.size == 0:
+        cand = np.flatnonzero(expanded & (pol.node_q == q))
+    if cand.size == 0:
+        return [(qr, np.where(np.isfinite(qr), 0.0, np.nan), -1)]
+    d = ((pol.node_beliefs[cand] - b) ** 2).sum(axis=1)
+    return [(np.where(np.isfinite(qr), qr, pol.node_qr[i]), pol.node_qp[i],
+             int(pol.node_attractor[i])) for i in cand[d <= d.min() + 1e-12]]
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_recorded_values_batch_matches_the_rule_by_hand(
+        tiny_localise: tuple[Product, LearnedPolicy], seed: int) -> None:
+    P, pol = tiny_localise
+    rng = np.random.default_rng(seed)
+    S = P.model.n_states
+    recorded = pol.node_beliefs[rng.integers(0, pol.node_q.size, size=3)]
+    B = np.vstack([rng.dirichlet(np.full(S, 0.3), size=5), recorded])
+    Q = rng.choice(np.unique(pol.node_q), size=B.shape[0])
+    L = P.letters(B)
+    QR, QP, ATT = pol.recorded_values_batch(B, Q, L)
+    for k in range(B.shape[0]):
+        answers = _recorded_values_by_hand(pol, B[k], int(Q[k]), int(L[k]))
+        # dot products summed in another order: 1e-12
+        assert any(np.allclose(QR[k], qr, rtol=1e-12, atol=0) and
+                   np.array_equal(QP[k], qp, equal_nan=True) and ATT[k] == att
+                   for qr, qp, att in answers)
 
 
 def test_act_batch_memory_equals_act(grid_policy: tuple[Product, LearnedPolicy]) -> None:

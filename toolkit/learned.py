@@ -148,6 +148,10 @@ def is_trivial(product: Product) -> bool:
     return table is not None and bool(np.all(table[0] == 0))
 
 
+#: Recorded beliefs of one nearest-neighbour group are kept dense up to this many entries.
+_DENSE_GROUP = 20_000_000
+
+
 class _Group:
     """Recorded beliefs ``beliefs[idx]`` for nearest-neighbour queries (Euclidean): sparse
     products ``|c|^2 - 2 b . c`` in chunks (a KD-tree is no faster than brute force in the
@@ -155,16 +159,20 @@ class _Group:
 
     def __init__(self, idx: np.ndarray, beliefs: np.ndarray) -> None:
         self.idx = idx
-        self.C = sp.csr_array(beliefs[idx]).T.tocsr()  # (S, n)
+        # dense products (BLAS) while the group fits in _DENSE_GROUP entries; sparse beyond
+        dense = beliefs.shape[1] * idx.size <= _DENSE_GROUP
+        self.C: Any = beliefs[idx].T.copy() if dense else sp.csr_array(beliefs[idx]).T.tocsr()
         self.sq = np.einsum("ns,ns->n", beliefs[idx], beliefs[idx])
 
     def nearest(self, B: np.ndarray) -> np.ndarray:
         """The node index nearest to each row of ``B``."""
         out = np.empty(B.shape[0], dtype=np.int64)
         step = max(1, 2_000_000 // max(1, self.idx.size))
+        dense = isinstance(self.C, np.ndarray)
         for start in range(0, B.shape[0], step):
-            rows = sp.csr_array(B[start:start + step])
-            d = self.sq[None, :] - 2.0 * np.asarray((rows @ self.C).todense())
+            rows = B[start:start + step]
+            prod = rows @ self.C if dense else (sp.csr_array(rows) @ self.C).todense()
+            d = self.sq[None, :] - 2.0 * np.asarray(prod)
             out[start:start + step] = self.idx[np.argmin(d, axis=1)]
         return out
 
@@ -306,14 +314,6 @@ class LearnedPolicy:
             np.maximum.at(out, self.alpha_action[sel], self.alphas[sel] @ b)
         return out
 
-    def _nearest(self, b: np.ndarray, q: int, letter: int) -> int | None:
-        """The nearest expanded recorded belief (Euclidean) with the same ``q``, preferring the
-        same label."""
-        grp = self._groups.get((q, letter)) or self._groups.get((q, -1))
-        if grp is None:
-            return None
-        return int(grp.nearest(b[None, :])[0])
-
     def values(self, b: np.ndarray, q: int,
                letter: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         """``(Q_r, Q_p, attractor)`` at ``(b, q)`` over all product actions (see module doc)."""
@@ -337,32 +337,55 @@ class LearnedPolicy:
     def _recorded_values(self, b: np.ndarray, q: int,
                          letter: int) -> tuple[np.ndarray, np.ndarray, int]:
         """:meth:`values` from the recorded nodes and vectors alone (no lookahead)."""
-        node = self.node_of(b, q, letter)
-        if node is not None and self._expanded[node]:
-            qr, qp, att = self.node_qr[node], self.node_qp[node], int(self.node_attractor[node])
-        else:
-            qr = self._vector_values(b, q, letter)
-            near = self._nearest(b, q, letter)
-            if near is None:
-                qp = np.where(np.isfinite(qr), 0.0, np.nan)
-                return qr, qp, -1
-            qr = np.where(np.isfinite(qr), qr, self.node_qr[near])
-            qp, att = self.node_qp[near], int(self.node_attractor[near])
-        return qr, qp, att
+        QR, QP, ATT = self.recorded_values_batch(b[None, :], np.array([q]), np.array([letter]))
+        return QR[0], QP[0], int(ATT[0])
+
+    def recorded_values_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_recorded_values` for the rows of ``B`` at once: ``(QR, QP, attractor)`` of
+        shapes ``(n, nA)``, ``(n, nA)``, ``(n,)`` (recorded nodes by one key lookup, the others
+        by their vectors and one nearest-neighbour query per ``(q, label)`` group)."""
+        n, nA = B.shape[0], self.product.n_actions
+        QR, QP = np.full((n, nA), -np.inf), np.full((n, nA), np.nan)
+        ATT = np.full(n, -1, dtype=np.int64)
+        node = self._lookup(B, Q, letters)
+        hit = node >= 0
+        hit[hit] = self._expanded[node[hit]]
+        QR[hit], QP[hit], ATT[hit] = (self.node_qr[node[hit]], self.node_qp[node[hit]],
+                                      self.node_attractor[node[hit]])
+        miss = np.flatnonzero(~hit)
+        for q, lab in {(int(Q[k]), int(letters[k])) for k in miss.tolist()}:
+            ks = miss[(Q[miss] == q) & (letters[miss] == lab)]
+            qr = self._vector_values_batch(B[ks], q, lab)
+            grp = self._groups.get((q, lab)) or self._groups.get((q, -1))
+            if grp is None:
+                QR[ks], QP[ks] = qr, np.where(np.isfinite(qr), 0.0, np.nan)
+                continue
+            near = grp.nearest(B[ks])
+            QR[ks] = np.where(np.isfinite(qr), qr, self.node_qr[near])
+            QP[ks], ATT[ks] = self.node_qp[near], self.node_attractor[near]
+        return QR, QP, ATT
+
+    def _vector_values_batch(self, B: np.ndarray, q: int, letter: int) -> np.ndarray:
+        """:meth:`_vector_values` for the rows of ``B`` (all at ``(q, letter)``)."""
+        out = np.full((B.shape[0], self.product.n_actions), -np.inf)
+        sel = (self.alpha_q == q) & (self.alpha_label == letter)
+        for a in np.unique(self.alpha_action[sel]):
+            out[:, a] = (B @ self.alphas[sel & (self.alpha_action == a)].T).max(axis=1)
+        return out
 
     def values_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray
                      ) -> list[tuple[np.ndarray, np.ndarray, int]]:
         """:meth:`values` at many product beliefs at once (the lookahead batched)."""
         B = np.atleast_2d(np.asarray(B, dtype=float))
-        if not self.lookahead:
+        if self.unconstrained:
             return [self.values(b, int(q), int(x)) for b, q, x in zip(B, Q, letters,
                                                                      strict=True)]
-        QP = self.lookahead_batch(B, np.asarray(Q), np.asarray(letters))
-        out = []
-        for k, (b, q, x) in enumerate(zip(B, Q, letters, strict=True)):
-            qr, _, att = self._recorded_values(b, int(q), int(x))
-            out.append((qr, QP[k], att))
-        return out
+        Q, letters = np.asarray(Q, dtype=np.int64), np.asarray(letters, dtype=np.int64)
+        QR, QP, ATT = self.recorded_values_batch(B, Q, letters)
+        if self.lookahead:
+            QP = self.lookahead_batch(B, Q, letters)
+        return [(QR[k], QP[k], int(ATT[k])) for k in range(B.shape[0])]
 
     def lookahead_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray) -> np.ndarray:
         """``Q_p(b, q, a)`` by one step of exact lookahead (satisfaction first, at any belief),

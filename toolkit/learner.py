@@ -85,6 +85,8 @@ from toolkit.sampler import ProductSampler
 
 log = logging.getLogger("iltl.learner")
 
+#: frontier="auto": guidance begins where optimistic exploration has proven less than this.
+_GUIDE_BELOW = 0.01
 #: Q_r sweeps per iteration while the reachable frontier is not empty (warm-started).
 _EXPLORE_SWEEPS = 5
 #: Two-discount Q_p: value-iteration sweeps per iteration while exploring (warm-started).
@@ -310,9 +312,14 @@ def _graph_mdp(g: _Graph, arrs: tuple[np.ndarray, ...],
     return FiniteMDP(T, row_start, acc, labels), choice_of_pair, pair_of_choice
 
 
-def state_satisfaction(product: Product) -> np.ndarray:
+def state_satisfaction(product: Product, discount: float | None = None,
+                       gamma_b: float = 0.99) -> np.ndarray:
     """``V(s, q)``: the best probability of the Büchi condition on the fully observable product,
     with each state labelled as its point-mass belief (``L(delta_s)``), shape ``(S, n_q)``.
+
+    With ``discount``: instead, the two-discount value (reward ``1 - gamma_b`` and discount
+    ``gamma_b`` at accepting states, ``discount`` elsewhere), about ``discount ** d`` for a state
+    ``d`` steps from acceptance, so that it says how far acceptance is, not only whether.
 
     Not a bound for beliefs (a mixture's label is not its states' labels); the learner uses
     ``b . V(., q)`` as the value of unexpanded beliefs while it explores, so that the search
@@ -348,7 +355,8 @@ def state_satisfaction(product: Product) -> np.ndarray:
                       shape=(int(row_start[-1]), sink + 1))
     acc = np.append(np.tile(np.asarray(product.is_accepting(np.arange(nq)), dtype=bool), S),
                     False)
-    V, _ = max_buchi(FiniteMDP(Tm, row_start, acc))
+    mdp = FiniteMDP(Tm, row_start, acc)
+    V = max_buchi(mdp)[0] if discount is None else _two_discount(mdp, discount, gamma_b)[0]
     return np.asarray(V[:sink], dtype=float).reshape(S, nq)
 
 
@@ -435,13 +443,10 @@ class _Learner:
         # ... and the satisfaction of the fully observable product (labels of point masses),
         # the value of unexpanded beliefs while exploring (a heuristic, not a bound)
         self.vp_state: np.ndarray | None = None
+        self.guide_discount = cfg.guide_discount
+        self.guided_at: float | None = None  # seconds into the run when guidance began
         if cfg.frontier == "state-mdp":
-            from toolkit.product import product as make_product
-
-            # on the filter's model: the sample-based learner with an estimated filter never
-            # reads the simulator's T
-            filt = product if self.f is product.model else make_product(self.f, product.ldba)
-            self.vp_state = state_satisfaction(filt)
+            self.guide(0.0)
         self._plan_cache: tuple[Any, ...] = ()
         self._plan_version = -1
         self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
@@ -459,6 +464,26 @@ class _Learner:
         # (the verifier's counterexamples), weighted by how likely the policy reaches them
         self.roots = np.zeros(1, dtype=np.int64)
         self.root_weights = np.ones(1)
+
+    def guide(self, seconds: float) -> None:
+        """From now on, unexpanded beliefs are worth ``b . V(., q)``: :func:`state_satisfaction`
+        discounted by ``guide_discount`` on the filter's model (the sample-based learner with an
+        estimated filter never reads the simulator's T)."""
+        from toolkit.product import product as make_product
+
+        p = self.product
+        filt = p if self.f is p.model else make_product(self.f, p.ldba)
+        self.vp_state = state_satisfaction(filt, self.guide_discount, self.gamma_b)
+        self.guided_at = seconds
+        self.vp = np.zeros(0)  # no warm start from the optimistic values: they sit at 1
+
+    def proven_satisfaction(self) -> float:
+        """The best satisfaction from ``(p0, q0)`` on the graph so far, with unexpanded beliefs
+        rejecting (what exploration has found, not what it hopes for)."""
+        from toolkit.finite_mdp import max_buchi
+
+        mdp = _graph_mdp(self.g, self.arrays(), False)[0]
+        return float(max_buchi(mdp)[0][0])
 
     # -- expansion -----------------------------------------------------------------------------
 
@@ -794,7 +819,9 @@ class LearnerConfig:
     estimate_samples: int = 200
     merge_decimals: int | None = None
     log_every: int = 50
-    frontier: str = "accepting"
+    frontier: str = "auto"
+    guide_discount: float = 0.95
+    guide_after: float = 0.1
 
     def tau_of(self, method: str) -> float:
         """``A_safe``'s tolerance for a ``Q_p`` method."""
@@ -822,8 +849,11 @@ class LearnerConfig:
             (c.max_nodes is None or c.max_nodes >= 1,
              f"max_nodes = {c.max_nodes!r}: must be positive"),
             (isinstance(c.rules, Rules), f"rules = {c.rules!r}: must be a toolkit.learner.Rules"),
-            (c.frontier in ("state-mdp", "accepting"),
-             f"frontier = {c.frontier!r}: use 'state-mdp' or 'accepting'"),
+            (c.frontier in ("auto", "state-mdp", "accepting"),
+             f"frontier = {c.frontier!r}: use 'auto', 'state-mdp' or 'accepting'"),
+            (0 < c.guide_discount < 1,
+             f"guide_discount = {c.guide_discount!r}: must lie strictly between 0 and 1"),
+            (0 <= c.guide_after <= 1, f"guide_after = {c.guide_after!r}: must lie in [0, 1]"),
         ):
             if not ok:
                 raise ModelError(msg)
@@ -871,10 +901,17 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
 
     ``rules``: a :class:`Rules` (default: the corrected rules; an extension point).
     ``frontier``: what an unexpanded belief is worth while the learner explores:
-    ``"accepting"`` (default) 1, every unknown belief counts as accepting; ``"state-mdp"``
-    ``b . V(., q)`` with :func:`state_satisfaction` of the filter's model, a heuristic meant to
-    head the search for acceptance (on the localise task it verified lower than the default,
-    0.78 against 0.97 with 40 s of learning; an option for experiments).
+    ``"accepting"``: 1, every unknown belief counts as accepting (optimism: a breadth-first
+    search in effect); ``"state-mdp"``: ``b . V(., q)`` with :func:`state_satisfaction` of the
+    filter's model discounted by ``guide_discount`` (default 0.95), a heuristic that heads the
+    search for acceptance where it lies deep; ``"auto"`` (default): accepting until
+    ``guide_after`` (default 0.1) of ``max_seconds`` has passed, then state-mdp if the graph so
+    far proves a satisfaction below 0.01 from ``(p0, q0)`` (unexpanded beliefs rejecting), so
+    that optimism is kept where it finds acceptance (the notes say when guidance began). The
+    heuristic trusts the fully observable product, which knows its state: on tasks that need
+    information first it verified lower than optimism (localise, 60 s: 0.61 against 0.92; Tag);
+    on the reach-avoid grid, where optimism proves nothing in 120 s, it verified 0.93 in 60 s
+    against 0.26 (``docs/learner.md``).
 
     For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
     :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values
@@ -1046,6 +1083,7 @@ class _Run:
         self.explore_until = t0 + 0.8 * cfg.max_seconds  # the rest is for the final values
         self.finish_by = t0 + cfg.max_seconds
         self.max_iterations = cfg.max_iterations
+        self.checked_guide = False  # frontier="auto": the one look at what optimism has proven
 
     def resume(self, seconds: float) -> None:
         """Continue after :meth:`finish` for ``seconds`` more (a :class:`LearnerSession`
@@ -1080,6 +1118,12 @@ class _Run:
             frontier = L.reachable_frontier(act)
             explored = frontier.size == 0
             elapsed = time.perf_counter() - self.t0
+            if (cfg.frontier == "auto" and L.vp_state is None and not self.checked_guide
+                    and elapsed >= cfg.guide_after * cfg.max_seconds
+                    and L.proven_satisfaction() < _GUIDE_BELOW):
+                L.guide(elapsed)  # optimism is blind here: let the fully observable product lead
+                stable, last_sig = 0, None
+            self.checked_guide = self.checked_guide or elapsed >= cfg.guide_after * cfg.max_seconds
             if self.it % max(1, cfg.log_every) == 0 or self.it == 1:
                 rec = _record(L, self.it, self.residual, elapsed, qr_pair)
                 self.history.append(rec)
@@ -1178,6 +1222,9 @@ class _Run:
         self.emit(rec)
         self.emit(None)
         self.notes.extend(_approximation_notes(L, policy))
+        if cfg.frontier == "auto" and L.guided_at is not None:
+            self.notes.append(f"no accepting belief after {L.guided_at:.1f} s of optimistic "
+                              f"exploration: guided by the fully observable product since")
         return LearnResult(
             policy, _root_value(L, qr_pair), float(L.vp[0]) if L.vp.size else 0.0, self.it,
             int(policy.alphas.shape[0]), int(g.records), int(g.n), float(self.residual),
