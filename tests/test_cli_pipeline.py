@@ -81,6 +81,8 @@ def test_verify_finite_state_controller_file(tmp_path, capsys):
         (["solve", "tiger", "--formula", 'G F (P("tiger-left") > 0.9)', "-o", "x.json",
           "--sarsop", "x.policy"], "--sarsop needs the formula true"),
         (["run", "tiger", "--policy", "action:listen", "--steps", "-2"], "--steps must be"),
+        (["solve", "tiger", "--formula", "true", "-o", "x.json", "--verify-seconds", "3"],
+         "--verify-seconds goes with --no-refine"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):

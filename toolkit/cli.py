@@ -253,7 +253,8 @@ def _solve_arguments(p: argparse.ArgumentParser) -> None:
         "bounds by exact analysis, an estimate by Monte Carlo; the learner's own graph "
         "optimum is printed under its own name")
     g.add_argument("--verify-seconds", type=float, default=None, metavar="SECONDS",
-                   help="time for verifying the policy (default: half the budget, 5 to 60 s)")
+                   help="with --no-refine: time for verifying the policy (default: half the "
+                   "budget, 5 to 60 s); the refine loop verifies within --budget")
     g.add_argument("--verify-runs", type=int, default=1000, metavar="N",
                    help="Monte Carlo runs for the satisfaction and reward estimates "
                    "(default 1000; 0: exact bounds only)")
@@ -703,6 +704,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         raise IltlError(f"--max-iterations must be positive, got {args.max_iterations}")
     if args.verify_seconds is not None and args.verify_seconds <= 0:
         raise IltlError(f"--verify-seconds must be positive, got {args.verify_seconds}")
+    if args.verify_seconds is not None and args.refine:
+        raise IltlError("--verify-seconds goes with --no-refine: the refine loop verifies "
+                        "every round within --budget")
     if args.verify_runs < 0 or args.verify_runs == 1:
         raise IltlError(f"--verify-runs must be 0 or at least 2, got {args.verify_runs}")
     model = load_model(args.model, args.renormalize)
