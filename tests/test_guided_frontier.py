@@ -11,12 +11,13 @@ from automata.translator import translate
 from toolkit.domains.reachavoid import REACHAVOID_FORMULA, reachavoid
 from toolkit.errors import ModelError
 from toolkit.learner import learn, state_satisfaction
+from toolkit.model import POMDP
 from toolkit.product import product
 
 GUIDED = "guided by the fully observable product"
 
 
-def _open_grid(n: int = 5) -> tuple[object, list[tuple[int, int]]]:
+def _open_grid(n: int = 5) -> tuple[POMDP, list[tuple[int, int]]]:
     """A deterministic n x n grid without obstacles, goal at the top middle."""
     m = reachavoid(n, obstacles=[], goal=(n // 2, n - 1), start=[(0, 0)], slip=0.0)
     cells = [(x, y) for y in range(n) for x in range(n) if (x, y) != (n // 2, n - 1)]
@@ -74,3 +75,27 @@ def test_guide_options_are_checked(option: dict[str, object]) -> None:
     name = next(iter(option))
     with pytest.raises(ModelError, match=name):
         learn(P, rng=np.random.default_rng(0), max_seconds=1, **option)  # type: ignore[arg-type]
+
+
+def test_restart_keeps_the_roots_and_the_transition_count() -> None:
+    from toolkit.learner import LearnerSession
+
+    P = product(reachavoid(5), translate(REACHAVOID_FORMULA))
+    session = LearnerSession(P, rng=np.random.default_rng(0), max_seconds=60,
+                             max_iterations=4, frontier="accepting")
+    session.run(30)
+    L = session._L
+    extra = np.eye(P.model.n_states)[[3, 7]]
+    session.add_beliefs(extra, np.array([P.initial_state, P.initial_state]))
+    before_n, records = L.g.n, L.g.records
+    roots = L.g.B[L.roots].copy(), L.g.q[L.roots].copy()
+    assert before_n > L.roots.size  # something was explored besides the roots
+    L.restart()
+    assert session._run is not None
+    session._run.current = 0  # as the switch does: the trajectory starts again at (p0, q0)
+    assert L.g.n == L.roots.size == 3
+    np.testing.assert_array_equal(L.g.B[L.roots], roots[0])
+    np.testing.assert_array_equal(L.g.q[L.roots], roots[1])
+    assert L.g.records == records and L.g.n_pairs == 0
+    res = session.run(30)  # and learning goes on from there
+    assert res.nodes > 3

@@ -446,7 +446,7 @@ class _Learner:
         self.guide_discount = cfg.guide_discount
         self.guided_at: float | None = None  # seconds into the run when guidance began
         if cfg.frontier == "state-mdp":
-            self.guide(0.0)
+            self.guide(0.0, restart=False)
         self._plan_cache: tuple[Any, ...] = ()
         self._plan_version = -1
         self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
@@ -465,17 +465,33 @@ class _Learner:
         self.roots = np.zeros(1, dtype=np.int64)
         self.root_weights = np.ones(1)
 
-    def guide(self, seconds: float) -> None:
+    def guide(self, seconds: float, restart: bool = True) -> None:
         """From now on, unexpanded beliefs are worth ``b . V(., q)``: :func:`state_satisfaction`
         discounted by ``guide_discount`` on the filter's model (the sample-based learner with an
-        estimated filter never reads the simulator's T)."""
+        estimated filter never reads the simulator's T); with ``restart``, exploration begins
+        again from the roots (:meth:`restart`)."""
         from toolkit.product import product as make_product
 
         p = self.product
         filt = p if self.f is p.model else make_product(self.f, p.ldba)
         self.vp_state = state_satisfaction(filt, self.guide_discount, self.gamma_b)
         self.guided_at = seconds
-        self.vp = np.zeros(0)  # no warm start from the optimistic values: they sit at 1
+        if restart:
+            self.restart()
+
+    def restart(self) -> None:
+        """A fresh graph holding only the roots of exploration (their weights kept): what
+        optimism explored breadth-first would slow every later backup, and its values sit at
+        1."""
+        old = self.g
+        self.g = _Graph(self.product, old.decimals)
+        self.g.records = old.records  # Xi counts every transition the learner has seen
+        self.roots = self.g.add(old.B[self.roots], old.q[self.roots])
+        S = self.product.model.n_states
+        self.vec, self.qp_pair, self.vp = np.zeros((0, S)), np.zeros(0), np.zeros(0)
+        self.attractor, self.proxy = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        self.safe = np.zeros((0, self.nA), dtype=bool)
+        self._arrs, self._arrs_version, self._plan_version = None, -1, -1
 
     def proven_satisfaction(self) -> float:
         """The best satisfaction from ``(p0, q0)`` on the graph so far, with unexpanded beliefs
@@ -1122,7 +1138,8 @@ class _Run:
                     and elapsed >= cfg.guide_after * cfg.max_seconds
                     and L.proven_satisfaction() < _GUIDE_BELOW):
                 L.guide(elapsed)  # optimism is blind here: let the fully observable product lead
-                stable, last_sig = 0, None
+                stable, last_sig, self.current = 0, None, 0
+                continue
             self.checked_guide = self.checked_guide or elapsed >= cfg.guide_after * cfg.max_seconds
             if self.it % max(1, cfg.log_every) == 0 or self.it == 1:
                 rec = _record(L, self.it, self.residual, elapsed, qr_pair)
