@@ -53,18 +53,44 @@ def test_discounted_values_lie_below_the_probabilities() -> None:
     assert far.any() and near.any()
 
 
+def _session(P: object, **options: object) -> object:
+    from toolkit.learner import LearnerSession
+
+    return LearnerSession(P, rng=np.random.default_rng(0), **options)  # type: ignore[arg-type]
+
+
 def test_auto_frontier_turns_to_the_heuristic_when_nothing_is_proven() -> None:
-    # the goal lies far from the start: after one iteration nothing accepting is recorded
+    # the goal lies far from the start: after the first iterations nothing is proven
     P = product(reachavoid(), translate(REACHAVOID_FORMULA))
-    rng = np.random.default_rng(0)
-    guided = learn(P, rng=rng, max_seconds=60, max_iterations=3, guide_after=0.0)
-    assert any(GUIDED in note for note in guided.notes)
-    plain = learn(P, rng=np.random.default_rng(0), max_seconds=60, max_iterations=3,
-                  guide_after=0.0, frontier="accepting")
-    assert not any(GUIDED in note for note in plain.notes)
-    late = learn(P, rng=np.random.default_rng(0), max_seconds=60, max_iterations=3,
-                 guide_after=1.0)
-    assert not any(GUIDED in note for note in late.notes)
+    auto = _session(P, max_seconds=60, max_iterations=14, guide_after=0.0, precision=1e-2,
+                    sweeps=5)
+    res = auto.run(60)  # type: ignore[attr-defined]
+    assert auto._L.vp_state is not None  # type: ignore[attr-defined]
+    assert any(GUIDED in note for note in res.notes)
+    plain = _session(P, max_seconds=60, max_iterations=14, guide_after=0.0,
+                     frontier="accepting", precision=1e-2, sweeps=5)
+    plain.run(60)  # type: ignore[attr-defined]
+    assert plain._L.vp_state is None  # type: ignore[attr-defined]
+
+
+def test_auto_frontier_keeps_optimism_where_it_proves_acceptance() -> None:
+    # a 3 x 3 grid, the goal two steps from the start: optimism proves it at once
+    P = product(reachavoid(3), translate(REACHAVOID_FORMULA))
+    auto = _session(P, max_seconds=60, max_iterations=14, guide_after=0.0)
+    res = auto.run(60)  # type: ignore[attr-defined]
+    assert auto._L.vp_state is None  # type: ignore[attr-defined]
+    assert not any(GUIDED in note for note in res.notes)
+    assert res.graph_satisfaction > 0.5
+
+
+def test_the_switch_keeps_the_node_budget() -> None:
+    # after the switch the loop must count the fresh graph's nodes, not the old graph's
+    P = product(reachavoid(), translate(REACHAVOID_FORMULA))
+    capped = learn(P, rng=np.random.default_rng(0), max_seconds=200, max_iterations=60,
+                   max_nodes=1500, guide_after=0.0, precision=1e-2, sweeps=5)
+    assert any(GUIDED in note for note in capped.notes)
+    assert any("max_nodes = 1500" in note for note in capped.notes)
+    assert capped.nodes < 3000
 
 
 @pytest.mark.parametrize("option", [{"guide_discount": 1.0}, {"guide_discount": 0.0},
@@ -93,9 +119,12 @@ def test_restart_keeps_the_roots_and_the_transition_count() -> None:
     L.restart()
     assert session._run is not None
     session._run.current = 0  # as the switch does: the trajectory starts again at (p0, q0)
-    assert L.g.n == L.roots.size == 3
+    # the roots come first, expanded (as a session begins), and nothing else is left
+    assert L.roots.tolist() == [0, 1, 2]
     np.testing.assert_array_equal(L.g.B[L.roots], roots[0])
     np.testing.assert_array_equal(L.g.q[L.roots], roots[1])
-    assert L.g.records == records and L.g.n_pairs == 0
+    assert all(L.g.expanded(int(r)) for r in L.roots)
+    assert not any(L.g.expanded(i) for i in range(3, L.g.n))
+    assert L.g.records >= records
     res = session.run(30)  # and learning goes on from there
     assert res.nodes > 3

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 from typing import Any
-from unittest import mock
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import toolkit.learned as learned_mod
 from automata.translator import translate
 from toolkit.belief import BayesAction, successors
 from toolkit.domains import exact_landmark_gridworld, gridworld
@@ -232,8 +230,7 @@ def test_nearest_is_the_euclidean_nearest(n: int, S: int, seed: int, dense: bool
     beliefs = np.zeros((n + 7, S))
     beliefs[idx] = C
     X = rng.dirichlet(np.ones(S), size=9)
-    with mock.patch.object(learned_mod, "_DENSE_GROUP", 10**9 if dense else 0):
-        grp = _Group(idx, beliefs)
+    grp = _Group(idx, beliefs, dense)
     assert isinstance(grp.C, np.ndarray) == dense
     got = grp.nearest(X)
     d = ((X[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
@@ -376,3 +373,19 @@ def test_refine_checks_its_arguments() -> None:
             learn_verified(P, rng=np.random.default_rng(0), **kw)
     with pytest.raises(IltlError):
         learn_verified(P, rng=0)  # type: ignore[arg-type]
+
+
+def test_recorded_values_batch_of_an_unconstrained_policy() -> None:
+    from toolkit.domains import tiger
+
+    P = product(tiger(), translate("true"))
+    pol = learn(P, rng=np.random.default_rng(0), max_seconds=5).policy
+    assert pol.unconstrained
+    B = np.random.default_rng(1).dirichlet(np.ones(2), size=6)
+    Q = np.zeros(6, dtype=np.int64)
+    QR, QP, ATT = pol.recorded_values_batch(B, Q, P.letters(B))
+    for k in range(6):
+        qr, qp, att = pol.values(B[k], 0)
+        np.testing.assert_allclose(QR[k], qr, rtol=1e-12)
+        np.testing.assert_array_equal(QP[k], qp)
+        assert ATT[k] == att == -1

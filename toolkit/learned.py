@@ -148,19 +148,18 @@ def is_trivial(product: Product) -> bool:
     return table is not None and bool(np.all(table[0] == 0))
 
 
-#: Recorded beliefs of one nearest-neighbour group are kept dense up to this many entries.
+#: The nearest-neighbour groups of a policy keep their beliefs dense while all of them together
+#: hold at most this many entries (160 MB); sparse beyond.
 _DENSE_GROUP = 20_000_000
 
 
 class _Group:
-    """Recorded beliefs ``beliefs[idx]`` for nearest-neighbour queries (Euclidean): sparse
-    products ``|c|^2 - 2 b . c`` in chunks (a KD-tree is no faster than brute force in the
-    dimensions of belief spaces, and beliefs are sparse)."""
+    """Recorded beliefs ``beliefs[idx]`` for nearest-neighbour queries (Euclidean): products
+    ``|c|^2 - 2 b . c`` in chunks, dense (BLAS) or sparse (a KD-tree is no faster than brute
+    force in the dimensions of belief spaces, and beliefs are sparse)."""
 
-    def __init__(self, idx: np.ndarray, beliefs: np.ndarray) -> None:
+    def __init__(self, idx: np.ndarray, beliefs: np.ndarray, dense: bool) -> None:
         self.idx = idx
-        # dense products (BLAS) while the group fits in _DENSE_GROUP entries; sparse beyond
-        dense = beliefs.shape[1] * idx.size <= _DENSE_GROUP
         self.C: Any = beliefs[idx].T.copy() if dense else sp.csr_array(beliefs[idx]).T.tocsr()
         self.sq = np.einsum("ns,ns->n", beliefs[idx], beliefs[idx])
 
@@ -262,12 +261,14 @@ class LearnedPolicy:
         """Recorded expanded nodes by ``(q, letter)`` (letter ``-1``: any), for the nearest
         recorded belief."""
         out: dict[tuple[int, int], _Group] = {}
+        # every expanded node is in two groups: (q, -1) and (q, its label)
+        dense = 2 * int(self._expanded.sum()) * self.node_beliefs.shape[1] <= _DENSE_GROUP
         for q in np.unique(self.node_q[self._expanded]):
             same = (self.node_q == q) & self._expanded
-            out[(int(q), -1)] = _Group(np.flatnonzero(same), self.node_beliefs)
+            out[(int(q), -1)] = _Group(np.flatnonzero(same), self.node_beliefs, dense)
             for lab in np.unique(self._node_letters[same]):
                 out[(int(q), int(lab))] = _Group(
-                    np.flatnonzero(same & (self._node_letters == lab)), self.node_beliefs)
+                    np.flatnonzero(same & (self._node_letters == lab)), self.node_beliefs, dense)
         return out
 
     @cached_property
@@ -348,6 +349,11 @@ class LearnedPolicy:
         n, nA = B.shape[0], self.product.n_actions
         QR, QP = np.full((n, nA), -np.inf), np.full((n, nA), np.nan)
         ATT = np.full(n, -1, dtype=np.int64)
+        if self.unconstrained:  # every vector at every q; Q_p is 1 (formula true)
+            for a in np.unique(self.alpha_action):
+                QR[:, a] = (B @ self.alphas[self.alpha_action == a].T).max(axis=1)
+            QP[:, :self.product.n_model_actions] = 1.0
+            return QR, QP, ATT
         node = self._lookup(B, Q, letters)
         hit = node >= 0
         hit[hit] = self._expanded[node[hit]]
@@ -378,6 +384,9 @@ class LearnedPolicy:
                      ) -> list[tuple[np.ndarray, np.ndarray, int]]:
         """:meth:`values` at many product beliefs at once (the lookahead batched)."""
         B = np.atleast_2d(np.asarray(B, dtype=float))
+        if B.shape[1] != self.product.model.n_states:
+            raise ModelError(f"beliefs must have {self.product.model.n_states} columns, got "
+                             f"{B.shape[1]}")
         if self.unconstrained:
             return [self.values(b, int(q), int(x)) for b, q, x in zip(B, Q, letters,
                                                                      strict=True)]

@@ -87,6 +87,8 @@ log = logging.getLogger("iltl.learner")
 
 #: frontier="auto": guidance begins where optimistic exploration has proven less than this.
 _GUIDE_BELOW = 0.01
+#: ... and not before this many iterations.
+_GUIDE_ITERATIONS = 10
 #: Q_r sweeps per iteration while the reachable frontier is not empty (warm-started).
 _EXPLORE_SWEEPS = 5
 #: Two-discount Q_p: value-iteration sweeps per iteration while exploring (warm-started).
@@ -355,6 +357,8 @@ def state_satisfaction(product: Product, discount: float | None = None,
                       shape=(int(row_start[-1]), sink + 1))
     acc = np.append(np.tile(np.asarray(product.is_accepting(np.arange(nq)), dtype=bool), S),
                     False)
+    if discount is not None and not 0 < discount < 1:
+        raise ModelError(f"discount = {discount!r}: must lie strictly between 0 and 1")
     mdp = FiniteMDP(Tm, row_start, acc)
     V = max_buchi(mdp)[0] if discount is None else _two_discount(mdp, discount, gamma_b)[0]
     return np.asarray(V[:sink], dtype=float).reshape(S, nq)
@@ -487,6 +491,7 @@ class _Learner:
         self.g = _Graph(self.product, old.decimals)
         self.g.records = old.records  # Xi counts every transition the learner has seen
         self.roots = self.g.add(old.B[self.roots], old.q[self.roots])
+        self.expand_nodes(self.roots)  # as a session begins: the roots expanded
         S = self.product.model.n_states
         self.vec, self.qp_pair, self.vp = np.zeros((0, S)), np.zeros(0), np.zeros(0)
         self.attractor, self.proxy = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
@@ -926,8 +931,11 @@ def learn(product: Product, config: LearnerConfig | None = None, *,
     that optimism is kept where it finds acceptance (the notes say when guidance began). The
     heuristic trusts the fully observable product, which knows its state: on tasks that need
     information first it verified lower than optimism (localise, 60 s: 0.61 against 0.92; Tag);
-    on the reach-avoid grid, where optimism proves nothing in 120 s, it verified 0.93 in 60 s
-    against 0.26 (``docs/learner.md``).
+    on the reach-avoid grid, where optimism proves nothing in 120 s, its policies verified
+    between 0.01 and 0.93 against 0.26 to 0.29, and Monte Carlo puts them near 0.98
+    (``docs/learner.md``). The switch starts exploration again from its roots: a
+    :class:`LearnerSession` keeps its graph from round to round except at this switch, which
+    happens at most once.
 
     For the trivial constraint (formula ``true``) in model-based mode the work is delegated to
     :func:`toolkit.pbvi.solve_unconstrained`, so that values match ordinary POMDP values
@@ -1134,13 +1142,13 @@ class _Run:
             frontier = L.reachable_frontier(act)
             explored = frontier.size == 0
             elapsed = time.perf_counter() - self.t0
-            if (cfg.frontier == "auto" and L.vp_state is None and not self.checked_guide
-                    and elapsed >= cfg.guide_after * cfg.max_seconds
-                    and L.proven_satisfaction() < _GUIDE_BELOW):
+            if self.guide_now(elapsed):
                 L.guide(elapsed)  # optimism is blind here: let the fully observable product lead
+                g = L.g  # a fresh graph
                 stable, last_sig, self.current = 0, None, 0
+                if self.auto:  # an open graph again: two-discount values while it grows
+                    L.qp, L.tau = "two-discount", cfg.tau_of("two-discount")
                 continue
-            self.checked_guide = self.checked_guide or elapsed >= cfg.guide_after * cfg.max_seconds
             if self.it % max(1, cfg.log_every) == 0 or self.it == 1:
                 rec = _record(L, self.it, self.residual, elapsed, qr_pair)
                 self.history.append(rec)
@@ -1164,6 +1172,23 @@ class _Run:
                 return
             self.visit(act, frontier)
         self.notes.append(f"stopped after max_iterations = {cfg.max_iterations}")
+
+    def guide_now(self, elapsed: float) -> bool:
+        """``frontier="auto"``: the one look at what optimism has proven, once ``guide_after``
+        of the budget and :data:`_GUIDE_ITERATIONS` iterations have passed (so that an
+        iteration-budgeted run does not look before it has explored), and before the midpoint
+        between the session's start and the end of exploration (a restart late in the budget
+        would leave a graph with little in it); True if guidance should begin."""
+        cfg, L = self.cfg, self.L
+        if cfg.frontier != "auto" or L.vp_state is not None or self.checked_guide:
+            return False
+        if elapsed < cfg.guide_after * cfg.max_seconds or self.it < _GUIDE_ITERATIONS:
+            return False
+        self.checked_guide = True
+        now = time.perf_counter()
+        if now > self.explore_until - 0.5 * (self.explore_until - self.t0):
+            return False
+        return L.proven_satisfaction() < _GUIDE_BELOW
 
     def visit(self, act: np.ndarray, frontier: np.ndarray) -> None:
         """Lines 9-16 of Algorithm 1 for a batch of product beliefs: the reachable frontier
@@ -1240,8 +1265,9 @@ class _Run:
         self.emit(None)
         self.notes.extend(_approximation_notes(L, policy))
         if cfg.frontier == "auto" and L.guided_at is not None:
-            self.notes.append(f"no accepting belief after {L.guided_at:.1f} s of optimistic "
-                              f"exploration: guided by the fully observable product since")
+            self.notes.append(f"optimistic exploration had proven less than {_GUIDE_BELOW} after "
+                              f"{L.guided_at:.1f} s: exploration restarted, guided by the fully "
+                              f"observable product")
         return LearnResult(
             policy, _root_value(L, qr_pair), float(L.vp[0]) if L.vp.size else 0.0, self.it,
             int(policy.alphas.shape[0]), int(g.records), int(g.n), float(self.residual),
