@@ -384,8 +384,11 @@ def test_recorded_values_batch_of_an_unconstrained_policy() -> None:
     B = np.random.default_rng(1).dirichlet(np.ones(2), size=6)
     Q = np.zeros(6, dtype=np.int64)
     QR, QP, ATT = pol.recorded_values_batch(B, Q, P.letters(B))
-    for k in range(6):
-        qr, qp, att = pol.values(B[k], 0)
+    A = P.n_model_actions
+    for k in range(6):  # by hand: the best vector of each action, Q_p 1 on model actions
+        qr = np.full(P.n_actions, -np.inf)
+        for alpha, a in zip(pol.alphas, pol.alpha_action, strict=True):
+            qr[a] = max(qr[a], float(alpha @ B[k]))
         np.testing.assert_allclose(QR[k], qr, rtol=1e-12)
-        np.testing.assert_array_equal(QP[k], qp)
-        assert ATT[k] == att == -1
+        np.testing.assert_array_equal(QP[k], np.where(np.arange(P.n_actions) < A, 1.0, np.nan))
+        assert ATT[k] == -1

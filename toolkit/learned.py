@@ -295,25 +295,19 @@ class LearnedPolicy:
     def records_batch(self, B: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """:meth:`records` for many product beliefs at once (a boolean mask)."""
         B = np.atleast_2d(np.asarray(B, dtype=float))
-        node = self._lookup(B, np.asarray(Q), self.product.letters(B))
-        out = node >= 0
-        out[out] = self._expanded[node[out]]
-        return out
+        return self._expanded_node(B, np.asarray(Q), self.product.letters(B)) >= 0
+
+    def _expanded_node(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray) -> np.ndarray:
+        """:meth:`_lookup`, with ``-1`` also where the recorded node was not expanded."""
+        node = self._lookup(B, Q, letters)
+        hit = node >= 0
+        hit[hit] = self._expanded[node[hit]]
+        return np.where(hit, node, -1)
 
     def records(self, b: np.ndarray, q: int) -> bool:
         """Whether ``(b, q)`` falls on a recorded node that the learner expanded (the policy
         then acts on that node's own values)."""
         return bool(self.records_batch(np.asarray(b, dtype=float)[None, :], np.array([q]))[0])
-
-    def _vector_values(self, b: np.ndarray, q: int, letter: int) -> np.ndarray:
-        """``Q_r(b, q, a)`` for every product action from the vectors tagged ``(q, a, L(b))``."""
-        out = np.full(self.product.n_actions, -np.inf)
-        sel = (self.alpha_q == q) & (self.alpha_label == letter)
-        if self.unconstrained:
-            sel = np.ones(self.alphas.shape[0], dtype=bool)
-        if sel.any():
-            np.maximum.at(out, self.alpha_action[sel], self.alphas[sel] @ b)
-        return out
 
     def values(self, b: np.ndarray, q: int,
                letter: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
@@ -322,47 +316,32 @@ class LearnedPolicy:
         if b.shape != (self.product.model.n_states,):
             raise ModelError(
                 f"a belief must have shape ({self.product.model.n_states},), got {b.shape}")
-        q = int(q)
-        nA = self.product.n_actions
-        if self.unconstrained:
-            qr = self._vector_values(b, q, 0)
-            qp = np.where(np.arange(nA) < self.product.n_model_actions, 1.0, np.nan)
-            return qr, qp, -1
         if letter is None:
-            letter = int(self.product.letters(b[None, :])[0])
-        qr, qp, att = self._recorded_values(b, q, letter)
-        if self.lookahead:
-            qp = self.lookahead_batch(b[None, :], np.array([q]), np.array([letter]))[0]
-        return qr, qp, att
-
-    def _recorded_values(self, b: np.ndarray, q: int,
-                         letter: int) -> tuple[np.ndarray, np.ndarray, int]:
-        """:meth:`values` from the recorded nodes and vectors alone (no lookahead)."""
-        QR, QP, ATT = self.recorded_values_batch(b[None, :], np.array([q]), np.array([letter]))
-        return QR[0], QP[0], int(ATT[0])
+            letter = 0 if self.unconstrained else int(self.product.letters(b[None, :])[0])
+        return self.values_batch(b[None, :], np.array([int(q)]), np.array([letter]))[0]
 
     def recorded_values_batch(self, B: np.ndarray, Q: np.ndarray, letters: np.ndarray
                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`_recorded_values` for the rows of ``B`` at once: ``(QR, QP, attractor)`` of
-        shapes ``(n, nA)``, ``(n, nA)``, ``(n,)`` (recorded nodes by one key lookup, the others
-        by their vectors and one nearest-neighbour query per ``(q, label)`` group)."""
+        """:meth:`values` from the recorded nodes and vectors alone (no lookahead), for the rows
+        of ``B`` at once: ``(QR, QP, attractor)`` of shapes ``(n, nA)``, ``(n, nA)``, ``(n,)``
+        (recorded nodes by one key lookup, the others by their vectors and one nearest-neighbour
+        query per ``(q, label)`` group)."""
         n, nA = B.shape[0], self.product.n_actions
         QR, QP = np.full((n, nA), -np.inf), np.full((n, nA), np.nan)
         ATT = np.full(n, -1, dtype=np.int64)
         if self.unconstrained:  # every vector at every q; Q_p is 1 (formula true)
-            for a in np.unique(self.alpha_action):
-                QR[:, a] = (B @ self.alphas[self.alpha_action == a].T).max(axis=1)
+            QR[:] = self._vector_values_batch(B, np.ones(self.alphas.shape[0], dtype=bool))
             QP[:, :self.product.n_model_actions] = 1.0
             return QR, QP, ATT
-        node = self._lookup(B, Q, letters)
+        node = self._expanded_node(B, Q, letters)
         hit = node >= 0
-        hit[hit] = self._expanded[node[hit]]
         QR[hit], QP[hit], ATT[hit] = (self.node_qr[node[hit]], self.node_qp[node[hit]],
                                       self.node_attractor[node[hit]])
         miss = np.flatnonzero(~hit)
         for q, lab in {(int(Q[k]), int(letters[k])) for k in miss.tolist()}:
             ks = miss[(Q[miss] == q) & (letters[miss] == lab)]
-            qr = self._vector_values_batch(B[ks], q, lab)
+            qr = self._vector_values_batch(
+                B[ks], (self.alpha_q == q) & (self.alpha_label == lab))
             grp = self._groups.get((q, lab)) or self._groups.get((q, -1))
             if grp is None:
                 QR[ks], QP[ks] = qr, np.where(np.isfinite(qr), 0.0, np.nan)
@@ -372,10 +351,10 @@ class LearnedPolicy:
             QP[ks], ATT[ks] = self.node_qp[near], self.node_attractor[near]
         return QR, QP, ATT
 
-    def _vector_values_batch(self, B: np.ndarray, q: int, letter: int) -> np.ndarray:
-        """:meth:`_vector_values` for the rows of ``B`` (all at ``(q, letter)``)."""
+    def _vector_values_batch(self, B: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """``Q_r(b, a)`` at the rows of ``B`` from the vectors ``sel`` (a mask; those tagged
+        ``(q, a, L(b))``), ``-inf`` for actions without one."""
         out = np.full((B.shape[0], self.product.n_actions), -np.inf)
-        sel = (self.alpha_q == q) & (self.alpha_label == letter)
         for a in np.unique(self.alpha_action[sel]):
             out[:, a] = (B @ self.alphas[sel & (self.alpha_action == a)].T).max(axis=1)
         return out
@@ -387,12 +366,9 @@ class LearnedPolicy:
         if B.shape[1] != self.product.model.n_states:
             raise ModelError(f"beliefs must have {self.product.model.n_states} columns, got "
                              f"{B.shape[1]}")
-        if self.unconstrained:
-            return [self.values(b, int(q), int(x)) for b, q, x in zip(B, Q, letters,
-                                                                     strict=True)]
         Q, letters = np.asarray(Q, dtype=np.int64), np.asarray(letters, dtype=np.int64)
         QR, QP, ATT = self.recorded_values_batch(B, Q, letters)
-        if self.lookahead:
+        if self.lookahead and not self.unconstrained:
             QP = self.lookahead_batch(B, Q, letters)
         return [(QR[k], QP[k], int(ATT[k])) for k in range(B.shape[0])]
 
@@ -447,9 +423,8 @@ class LearnedPolicy:
         verdict = np.where(nxt >= 0, self._verdicts[np.maximum(nxt, 0)], 0.0)
         out[verdict == 1.0] = 1.0
         rest = np.flatnonzero(np.isnan(verdict))
-        node = self._lookup(B[rest], Q[rest], letters[rest])
+        node = self._expanded_node(B[rest], Q[rest], letters[rest])
         hit = node >= 0
-        hit[hit] = self._expanded[node[hit]]
         out[rest[hit]] = self._node_vp[node[hit]]
         miss = rest[~hit]
         if miss.size == 0:

@@ -456,14 +456,7 @@ class _Learner:
         self.exploring = True  # two-discount Q_p: warm value iteration, exact solves at the end
         self.optimistic = True  # unexpanded beliefs: best case while exploring, worst at the end
         self.use_proxy = False  # ... or, after a run cut short, valued like their nearest belief
-        self.proxy = np.zeros(0, dtype=np.int64)
-        self.vec = np.zeros((0, product.model.n_states))
-        self.qp_pair = np.zeros(0)
-        self.attractor = np.zeros(0, dtype=np.int64)
-        self.safe = np.zeros((0, self.nA), dtype=bool)
-        self.vp = np.zeros(0)
-        self._arrs: tuple[np.ndarray, ...] | None = None
-        self._arrs_version = -1
+        self._forget_values()
         # where exploration starts: (p0, q0), then beliefs added by LearnerSession.add_beliefs
         # (the verifier's counterexamples), weighted by how likely the policy reaches them
         self.roots = np.zeros(1, dtype=np.int64)
@@ -491,12 +484,20 @@ class _Learner:
         self.g = _Graph(self.product, old.decimals)
         self.g.records = old.records  # Xi counts every transition the learner has seen
         self.roots = self.g.add(old.B[self.roots], old.q[self.roots])
+        self._forget_values()
         self.expand_nodes(self.roots)  # as a session begins: the roots expanded
-        S = self.product.model.n_states
-        self.vec, self.qp_pair, self.vp = np.zeros((0, S)), np.zeros(0), np.zeros(0)
-        self.attractor, self.proxy = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+
+    def _forget_values(self) -> None:
+        """Per-node and per-pair values and the caches of the graph, empty (a new graph)."""
+        self.proxy = np.zeros(0, dtype=np.int64)
+        self.vec = np.zeros((0, self.product.model.n_states))
+        self.qp_pair = np.zeros(0)
+        self.attractor = np.zeros(0, dtype=np.int64)
         self.safe = np.zeros((0, self.nA), dtype=bool)
-        self._arrs, self._arrs_version, self._plan_version = None, -1, -1
+        self.vp = np.zeros(0)
+        self._arrs: tuple[np.ndarray, ...] | None = None
+        self._arrs_version = -1
+        self._plan_version = -1
 
     def proven_satisfaction(self) -> float:
         """The best satisfaction from ``(p0, q0)`` on the graph so far, with unexpanded beliefs
@@ -1185,8 +1186,7 @@ class _Run:
         if elapsed < cfg.guide_after * cfg.max_seconds or self.it < _GUIDE_ITERATIONS:
             return False
         self.checked_guide = True
-        now = time.perf_counter()
-        if now > self.explore_until - 0.5 * (self.explore_until - self.t0):
+        if self.t0 + elapsed > self.explore_until - 0.5 * (self.explore_until - self.t0):
             return False
         return L.proven_satisfaction() < _GUIDE_BELOW
 
