@@ -47,8 +47,9 @@ __all__ = ["translate", "TranslationLimitError", "DEFAULT_STATE_LIMIT"]
 #: Default bound on explored automaton states (initial and accepting components together).
 DEFAULT_STATE_LIMIT = 20_000
 
-#: Above this many mu- plus nu-subformulas in one state, jump guesses are not enumerated.
-MAX_GUESS_FORMULAS = 16
+#: Bound on the nodes of the jump-guess searches of one translation (their depth-first
+#: searches cut what cannot hold, so this binds only where guessing is really exponential).
+MAX_JUMP_GUESSES = 50_000
 
 
 # -- an internal, hash-consed LTL in negation normal form ----------
@@ -71,6 +72,7 @@ class _Core:
         self.nodes: list[tuple[Any, ...]] = [("tt",), ("ff",)]
         self.ids: dict[tuple[Any, ...], int] = {("tt",): TT, ("ff",): FF}
         self._implies: dict[tuple[int, int], bool] = {}
+        self._leaves: dict[int, frozenset[int]] = {}
 
     def _mk(self, key: tuple[Any, ...]) -> int:
         i = self.ids.get(key)
@@ -201,6 +203,64 @@ class _Core:
             return self.F(self.neg(n[1]))
         dual = {"U": "R", "R": "U", "W": "M", "M": "W"}[k]
         return self.make(dual, [self.neg(n[1]), self.neg(n[2])])
+
+    def leaves(self, i: int) -> frozenset[int]:
+        """The literals and constants that occur in formula ``i`` (memoised)."""
+        r = self._leaves.get(i)
+        if r is not None:
+            return r
+        # Iterative post-order: chains of thousands of operators are ordinary input.
+        stack = [i]
+        while stack:
+            x = stack[-1]
+            if x in self._leaves:
+                stack.pop()
+                continue
+            n = self.nodes[x]
+            kids = list(n[1]) if n[0] in ("and", "or") else (
+                list(n[1:]) if n[0] in _TEMPORAL else [])
+            todo = [k for k in kids if k not in self._leaves]
+            if todo:
+                stack.extend(todo)
+                continue
+            stack.pop()
+            if not kids:
+                self._leaves[x] = frozenset((x,))
+            elif len(kids) == 1:
+                self._leaves[x] = self._leaves[kids[0]]
+            else:
+                self._leaves[x] = frozenset().union(*(self._leaves[k] for k in kids))
+        return self._leaves[i]
+
+    def implied_pairs(self, atoms: Iterable[int]) -> list[tuple[int, int]]:
+        """The pairs ``(i, j)`` of distinct ``atoms`` with :meth:`implies` ``(i, j)``.
+
+        Every rule of :meth:`implies` recurses into subformulas and succeeds only at
+        ``i' == j'``, ``i' == ff`` or ``j' == tt`` for subformulas ``i'`` of ``i`` and ``j'``
+        of ``j``: formulas that share no literal and hold no constant never imply each other.
+        So only pairs sharing a leaf are tried (an index from leaf to atoms), which keeps
+        ``F p0 | ... | F p9999`` linear instead of 10^8 checks.
+        """
+        atoms = list(dict.fromkeys(atoms))
+        by_leaf: dict[int, list[int]] = {}
+        wild: list[int] = []  # atoms holding a constant: compared with every atom
+        for a in atoms:
+            lv = self.leaves(a)
+            if TT in lv or FF in lv:
+                wild.append(a)
+            for leaf in lv:
+                by_leaf.setdefault(leaf, []).append(a)
+        pos = {a: k for k, a in enumerate(atoms)}
+        out: list[tuple[int, int]] = []
+        for i in atoms:
+            lv = self.leaves(i)
+            if TT in lv or FF in lv:
+                cand: Iterable[int] = atoms
+            else:  # in the order of ``atoms``: callers apply the pairs in this order
+                cand = sorted(set(itertools.chain(wild, *(by_leaf[x] for x in lv))),
+                              key=pos.__getitem__)
+            out.extend((i, j) for j in cand if j != i and self.implies(i, j))
+        return out
 
     def implies(self, i: int, j: int) -> bool:
         """A sound, incomplete syntactic check that formula ``i`` implies formula ``j``."""
@@ -505,6 +565,11 @@ class _Symbolic:
             r = self.af(n[2]) | (self.af(n[1]) & self.tvar(i))
         else:  # R, M
             r = self.af(n[2]) & (self.af(n[1]) | self.tvar(i))
+        if k in _TEMPORAL:
+            # Modulo known implications (sound: they hold on every word). Without this,
+            # af(G F p0 & ... & G F pn) keeps each F pi beside G F pi below the letters:
+            # 2^n distinct cofactors, all normalising to the same state.
+            r = self.normalize(r)
         self._af[i] = r
         return r
 
@@ -622,9 +687,10 @@ class _Symbolic:
             key = tuple(atoms)
             implied = self._implied.get(key)
             if implied is None:
+                name = {i: v for v, i in atoms}
                 implied = self._implied[key] = [
-                    (vi, vj) for vi, i in atoms if vi[0] == "t"
-                    for vj, j in atoms if i != j and core.implies(i, j)]
+                    (name[i], name[j]) for i, j in core.implied_pairs(i for _, i in atoms)
+                    if name[i][0] == "t"]
             for vi, vj in implied:
                 # Only monotone substitutions: the jumps' [X]_nu and [Y]_mu need every
                 # temporal atom to occur positively (negation normal form). Either
@@ -689,15 +755,15 @@ class _Symbolic:
         if cached is None:
             care: dict[str, Any] = {}
             values: dict[str, set[bool]] = {}
-            for vi, i in atoms:
-                for vj, j in atoms:
-                    if i != j and core.implies(i, j):
-                        c = ~bdd.var(vi) | bdd.var(vj)
-                        care[vi] = care.get(vi, self.true) & c
-                        care[vj] = care.get(vj, self.true) & c
-                        # A stronger atom may go false (G a | F G a), a weaker one true.
-                        values.setdefault(vi, set()).add(False)
-                        values.setdefault(vj, set()).add(True)
+            name = {i: v for v, i in atoms}
+            for i, j in core.implied_pairs(i for _, i in atoms):
+                vi, vj = name[i], name[j]
+                c = ~bdd.var(vi) | bdd.var(vj)
+                care[vi] = care.get(vi, self.true) & c
+                care[vj] = care.get(vj, self.true) & c
+                # A stronger atom may go false (G a | F G a), a weaker one true.
+                values.setdefault(vi, set()).add(False)
+                values.setdefault(vj, set()).add(True)
             cached = self._care[key] = (care, values)
         care, values = cached
         # On raw nodes (the same operations without dd's reference-counted wrappers).
@@ -803,6 +869,7 @@ class _Builder:
         self._jump_cache: dict[Any, list[Any]] = {}
         self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
+        self._guesses = 0
         #: whether any jump was computed (only jumps differ between the constructions)
         self.jumped = False
 
@@ -932,29 +999,16 @@ class _Builder:
         cubes = self._cubes(u) or [u]
         found: dict[tuple[Any, Any], _BP] = {}
         for c in cubes:
-            gammas = core.g_candidates(sym.temporal_support(c))
-            if len(gammas) > MAX_GUESS_FORMULAS:
-                raise TranslationLimitError(
-                    f"a state has {len(gammas)} G-subformulas to guess; more than "
-                    f"{MAX_GUESS_FORMULAS} make too many jump guesses"
-                )
-            for r in range(len(gammas) + 1):
-                for combo in itertools.combinations(gammas, r):
-                    gs = frozenset(combo)
-                    memo: dict[int, int] = {}
-                    main = sym.normalize(sym.compose_atoms(
-                        c, lambda j, gs=gs, memo=memo: core.gsub(j, gs, memo)))
-                    if main == sym.false:
-                        continue
-                    step_id = core.conj(core.gsub(core.nodes[g][1], gs, memo) for g in gs)
-                    step = sym.normalize(sym.enc(step_id))
-                    if step == sym.false:
-                        continue
-                    # Start as if a round just ended: one extra accepting visit changes no
-                    # Büchi run, and the start merges with the states after a round.
-                    key = _BP(step, main, sym.true, True)
-                    self._step_ids.setdefault(key, step_id)
-                    found.setdefault((step, main), key)
+            for gs, main, memo in self._g_guesses(c, core.g_candidates(sym.temporal_support(c))):
+                step_id = core.conj(core.gsub(core.nodes[g][1], gs, memo) for g in gs)
+                step = sym.normalize(sym.enc(step_id))
+                if step == sym.false:
+                    continue
+                # Start as if a round just ended: one extra accepting visit changes no
+                # Büchi run, and the start merges with the states after a round.
+                key = _BP(step, main, sym.true, True)
+                self._step_ids.setdefault(key, step_id)
+                found.setdefault((step, main), key)
         targets = list(found.values())
 
         def implies(a: Any, b: Any) -> bool:
@@ -967,6 +1021,49 @@ class _Builder:
                        for j, o in enumerate(targets)):
                 keep.append(t)
         return keep
+
+    def _g_guesses(
+        self, c: Any, gammas: list[int]
+    ) -> list[tuple[frozenset[int], Any, dict[int, int]]]:
+        """The sets ``gs`` of ``gammas`` whose main part (``c`` with the G-formulas of ``gs``
+        true and the others false) is satisfiable, with that part and its ``gsub`` memo, in
+        the order of size, then of position (as ``itertools.combinations`` gives them). The
+        main part only grows with ``gs`` (negation normal form), so the search is depth
+        first and a branch is cut when it is false even with every undecided formula in
+        ``gs``: ``G F p0 & ... & G F pn`` takes n + 1 steps, not 2^n."""
+        core, sym = self.core, self.sym
+        out: list[tuple[tuple[int, ...], frozenset[int], Any, dict[int, int]]] = []
+
+        def main_of(gs: frozenset[int]) -> tuple[Any, dict[int, int]]:
+            memo: dict[int, int] = {}
+            f = sym.compose_atoms(c, lambda j: core.gsub(j, gs, memo))
+            return f, memo
+
+        def go(k: int, chosen: tuple[int, ...]) -> None:
+            self._count_guess()
+            gs = frozenset(gammas[i] for i in chosen)
+            main, memo = main_of(gs | frozenset(gammas[k:]))
+            if main == sym.false:
+                return
+            if k == len(gammas):
+                out.append((chosen, gs, sym.normalize(main), memo))
+                return
+            go(k + 1, (*chosen, k))
+            go(k + 1, chosen)
+
+        go(0, ())
+        out.sort(key=lambda r: (len(r[0]), r[0]))
+        return [(gs, main, memo) for _, gs, main, memo in out if main != sym.false]
+
+    def _count_guess(self) -> None:
+        """One more node of a jump-guess search; past :data:`MAX_JUMP_GUESSES` the
+        translation stops (the guesses of one state are exponential in the worst case)."""
+        self._guesses += 1
+        if self._guesses > MAX_JUMP_GUESSES:
+            raise TranslationLimitError(
+                f"the jump guesses exceed {MAX_JUMP_GUESSES} (the formula nests too many "
+                "F/U/M/G/R/W subformulas that must be guessed together); simplify the formula"
+            )
 
     def _acc_successors(self, key: _Acc) -> list[tuple[Any, _Acc]]:
         sym = self.sym
@@ -1079,12 +1176,6 @@ class _Builder:
     def _cube_jumps(self, u: Any) -> list[_Acc]:
         sym = self.sym
         mus, inside = self._guessable(u)
-        nus = sorted(set().union(*inside.values())) if inside else []
-        if len(mus) + len(nus) > MAX_GUESS_FORMULAS:
-            raise TranslationLimitError(
-                f"a state has {len(mus) + len(nus)} F/U/M/G/R/W subformulas; more than "
-                f"{MAX_GUESS_FORMULAS} make too many jump guesses"
-            )
         targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
         self._guess_x(u, mus, inside, 0, frozenset(), targets)
         return _undominated(sym, list(targets.values()), self._safety_implies_gf)
@@ -1135,6 +1226,7 @@ class _Builder:
         """Depth-first over subsets X of ``mus``. ``psi[X]_nu`` only grows with ``X``, so a
         branch is cut when it is false even with every undecided subformula put in X."""
         core, sym = self.core, self.sym
+        self._count_guess()
         optimistic = xs | frozenset(mus[k:])
         memo_nu: dict[int, int] = {}
         base = sym.compose_atoms(u, lambda j: core.nu(j, optimistic, memo_nu))
@@ -1156,8 +1248,14 @@ class _Builder:
         safety: Any, memo_nu: dict[int, int], targets: dict[tuple[Any, frozenset[Any]], _Acc],
     ) -> None:
         """Depth-first over subsets Y of ``cand``: adding to Y only strengthens the safety
-        part, so a branch whose safety part is already false is cut."""
+        part, so a branch whose safety part is already false is cut; leaving a formula out
+        of Y only strengthens the obligations ``x[Y]_mu``, so a branch where one of them is
+        false even with every undecided formula in Y is cut too (``F G p0 & ... & F G pn``
+        needs every ``G pi`` in Y: n + 1 steps, not 2^n)."""
         core, sym = self.core, self.sym
+        self._count_guess()
+        if not self._obligations_possible(xs, ys | frozenset(cand[k:])):
+            return
         if k == len(cand):
             if not _closure_ok(core, xs, ys):
                 return
@@ -1170,6 +1268,17 @@ class _Builder:
         stronger = safety & sym.enc(core.G(core.nu(y, xs, memo_nu)))
         if stronger != sym.false:
             self._guess_y(u, xs, cand, k + 1, ys | {y}, stronger, memo_nu, targets)
+
+    def _mu_of(self, x: int, ys: frozenset[int]) -> int:
+        """``x[Y]_mu``, memoised on the part of ``ys`` inside ``x`` (all it depends on)."""
+        key = (x, ys & self._inside_of(x))
+        c = self._mu_cache.get(key)
+        if c is None:
+            c = self._mu_cache[key] = self.core.mu(x, key[1], {})
+        return c
+
+    def _obligations_possible(self, xs: frozenset[int], ys: frozenset[int]) -> bool:
+        return all(self._mu_of(x, ys) != FF for x in xs)
 
     def _safety_implies_gf(self, safety: Any, c: int) -> bool:
         """Whether the safety part implies ``G F c`` (then the obligation ``c`` adds
@@ -1189,10 +1298,7 @@ class _Builder:
             return None
         obligations = set()
         for x in xs:
-            key = (x, ys & self._inside_of(x))
-            c = self._mu_cache.get(key)
-            if c is None:
-                c = self._mu_cache[key] = core.mu(x, key[1], {})
+            c = self._mu_of(x, ys)
             if c == FF:
                 return None
             if c != TT:
