@@ -36,6 +36,7 @@ from typing import Any, TypeAlias
 
 import numpy as np
 
+from automata.bdd import new_manager, top
 from toolkit.errors import LDBAError
 
 __all__ = [
@@ -62,45 +63,14 @@ MAX_TABLE_CELLS = 1 << 22
 Successors: TypeAlias = Sequence[Collection[Any]] | Mapping[Any, Collection[Any]]
 
 
-_QUIET: list[type] = []
-
-
-def _quiet_class() -> type:
-    import dd.bdd
-
-    class _QuietBDD(dd.bdd.BDD):
-        # dd asserts at deletion that no node is still referenced; caches and the garbage
-        # collector's order make that assertion fire spuriously at interpreter exit, where dd's
-        # own ``inspect.stack()`` can also fail (KeyError '__main__'): nothing to report then.
-        def __del__(self) -> None:
-            try:
-                super().__del__()
-            except Exception:  # noqa: BLE001
-                pass
-
-    return _QuietBDD
-
-
-def new_manager(n_aps: int) -> Any:
-    """A BDD manager with the letter variables ``a0 .. a{n-1}`` declared first (on top)."""
-    import dd.autoref as _bdd
-
-    bdd = _bdd.BDD()
-    if not _QUIET:
-        _QUIET.append(_quiet_class())
-    bdd._bdd.__class__ = _QUIET[0]
-    bdd.configure(reordering=False)
-    if n_aps:
-        bdd.declare(*(f"a{i}" for i in range(n_aps)))
-    return bdd
-
-
-def guard_cubes(bdd: Any, guard: Any, n_aps: int) -> list[tuple[int, int]]:
+def guard_cubes(bdd: Any, guard: Any, n_aps: int,
+                limit: int | None = None) -> list[tuple[int, int]]:
     """Disjoint cubes ``(mask, value)`` covering ``guard``: a letter ``x`` satisfies the guard
-    iff ``x & mask == value`` for one of them (the BDD's paths to true)."""
+    iff ``x & mask == value`` for one of them (the BDD's paths to true). With ``limit``, at
+    most that many (the first ones)."""
     out: list[tuple[int, int]] = []
     stack: list[tuple[Any, int, int]] = [(guard, 0, 0)]
-    while stack:
+    while stack and (limit is None or len(out) < limit):
         f, mask, value = stack.pop()
         if f == bdd.false:
             continue
@@ -113,9 +83,19 @@ def guard_cubes(bdd: Any, guard: Any, n_aps: int) -> list[tuple[int, int]]:
         i = int(var[1:])
         if i >= n_aps:
             raise LDBAError(f"guard names proposition {i}, beyond the {n_aps} propositions")
-        stack.append((bdd.let({var: False}, f), mask | (1 << i), value))
-        stack.append((bdd.let({var: True}, f), mask | (1 << i), value | (1 << i)))
+        _, low, high = top(f)
+        stack.append((low, mask | (1 << i), value))
+        stack.append((high, mask | (1 << i), value | (1 << i)))
     return out
+
+
+def _bits(mask: int) -> Iterator[int]:
+    """The positions of the set bits of ``mask``, lowest first (linear in their number, not
+    in the width: masks of 10,000 propositions are ordinary)."""
+    while mask:
+        low = mask & -mask
+        yield low.bit_length() - 1
+        mask ^= low
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -531,27 +511,28 @@ def _guard_text(bdd: Any, guard: Any, n_aps: int, names: Sequence[str] | None) -
         return "t"
     if guard == bdd.false:
         return "f"
-    cubes = guard_cubes(bdd, guard, n_aps)
-    # Prefer the shorter of the cover of the guard and the negated cover of its complement.
-    neg = guard_cubes(bdd, ~guard, n_aps)
+    # Prefer the shorter of the cover of the guard and the negated cover of its complement;
+    # a complement of one cube is decided before the cover is listed (the disjoint cover of
+    # a0 | ... | an has n^2/2 literals).
+    neg = guard_cubes(bdd, ~guard, n_aps, limit=2)
+    cubes = guard_cubes(bdd, guard, n_aps, limit=2 if len(neg) == 1 else None)
 
     def lit(i: int, pos: bool) -> str:
         s = names[i] if names is not None else str(i)
         return s if pos else "!" + s
 
     def cube_text(mask: int, value: int, negate: bool = False) -> str:
-        parts = [lit(i, bool(value >> i & 1) != negate) for i in range(n_aps) if mask >> i & 1]
+        parts = [lit(i, bool(value >> i & 1) != negate) for i in _bits(mask)]
         return (" | " if negate else "&").join(parts)
 
-    pos_text = " | ".join(cube_text(m, v) for m, v in cubes)
     if len(neg) == 1 and len(cubes) > 1:
         m, v = neg[0]
         return cube_text(m, v, negate=True)
     if len(cubes) > 1:
-        pos_text = " | ".join(
+        return " | ".join(
             (f"({cube_text(m, v)})" if bin(m).count("1") > 1 else cube_text(m, v)) for m, v in cubes
         )
-    return pos_text
+    return cube_text(*cubes[0])
 
 
 # -- graph analyses --------------------------------------------------------------------------------

@@ -156,10 +156,9 @@ def _refine(g: Graph) -> list[int]:
     ids: dict[Any, int] = {}
     part = [ids.setdefault((q in g.initial_component, q in g.accepting), len(ids))
             for q in range(n)]
-    keep: list[Any] = []  # references to the disjunctions below, so their nodes stay valid
-    # Disjunctions of guards into the same block, by the guards' nodes: the refinement
+    # Disjunctions of guards into the same block, by the guards: the refinement
     # rounds meet the same groups of edges again and again.
-    unions: dict[frozenset[int], int] = {}
+    unions: dict[frozenset[Any], Any] = {}
     while True:
         sigs: dict[Any, int] = {}
         new_part = []
@@ -170,13 +169,12 @@ def _refine(g: Graph) -> list[int]:
             items = []
             for b, gs in merged.items():
                 if len(gs) == 1:
-                    items.append((b, gs[0].node))
+                    items.append((b, gs[0]))
                     continue
-                key = frozenset(x.node for x in gs)
+                key = frozenset(gs)
                 u = unions.get(key)
                 if u is None:
-                    keep.append(_disjunction(gs))
-                    u = unions[key] = keep[-1].node
+                    u = unions[key] = _disjunction(gs)
                 items.append((b, u))
             sig = (part[q], frozenset(items), frozenset(part[t] for t in g.epsilon[q]))
             new_part.append(sigs.setdefault(sig, len(sigs)))

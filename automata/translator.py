@@ -32,24 +32,79 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from automata.ldba import LDBA, new_manager
+from automata.bdd import new_manager, nodes, shape, support, top
+from automata.ldba import LDBA
 from automata.reductions import Graph, ldba_of, reduce_graph
-from toolkit.errors import LDBAError, TranslationLimitError
+from toolkit.errors import LDBAError, TranslationBudgetError, TranslationLimitError
 
-__all__ = ["translate", "TranslationLimitError", "DEFAULT_STATE_LIMIT"]
+__all__ = ["translate", "TranslationLimitError", "TranslationBudgetError", "DEFAULT_STATE_LIMIT"]
 
 #: Default bound on explored automaton states (initial and accepting components together).
 DEFAULT_STATE_LIMIT = 20_000
 
-#: Bound on the nodes of the jump-guess searches of one translation (their depth-first
-#: searches cut what cannot hold, so this binds only where guessing is really exponential).
+#: States that are a disjunction or conjunction of at least this many literals of their
+#: top variables get their successors part by part (:meth:`_Symbolic._chain_successors`).
+CHAIN_PARTS = 16
+
+#: A state whose successors may exceed this many times the state limit is refused.
+SUCCESSOR_CAP_FACTOR = 64
+
+#: Bound on the nodes of the jump-guess searches of one state (their depth-first searches
+#: cut what cannot hold, so this binds only where guessing is really exponential).
 MAX_JUMP_GUESSES = 50_000
+
+
+# -- budgets ----------
+
+
+def _rss_bytes() -> int:
+    """The resident memory of this process (Linux ``/proc``; elsewhere the peak so far)."""
+    try:
+        with open("/proc/self/statm", "rb") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        import resource
+
+        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
+
+
+class _Budget:
+    """Time and memory budgets of one translation, checked at every new state, successor
+    computation and jump guess. Memory is the growth of the resident memory since the
+    translation began, read at most every 10 ms (a read costs a few microseconds)."""
+
+    def __init__(self, max_seconds: float | None, max_memory_mb: float | None) -> None:
+        self.max_seconds, self.max_memory_mb = max_seconds, max_memory_mb
+        now = time.monotonic()
+        self.deadline = None if max_seconds is None else now + max_seconds
+        self.base = _rss_bytes() if max_memory_mb is not None else 0
+        self.next_read = now
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if self.deadline is not None and now > self.deadline:
+            raise TranslationBudgetError(
+                f"the translation ran past its time limit of {self.max_seconds:g} s; raise "
+                "max_seconds (--time-limit) or simplify the formula")
+        if self.max_memory_mb is not None and now >= self.next_read:
+            self.next_read = now + 0.01
+            grown = (_rss_bytes() - self.base) / 2**20
+            if grown > self.max_memory_mb:
+                raise TranslationBudgetError(
+                    f"the translation ran past its memory limit of {self.max_memory_mb:g} MB "
+                    f"({grown:.0f} MB more than when it began); raise max_memory_mb "
+                    "(--memory-limit) or simplify the formula")
+
+
+_NO_BUDGET = _Budget(None, None)
 
 
 # -- an internal, hash-consed LTL in negation normal form ----------
@@ -115,11 +170,26 @@ class _Core:
             na = self.neg_lit(a)
             if na is not None and na in flat:
                 return zero
+        flat = self._merge_recurrences(flat, kind)
         if not flat:
             return unit
         if len(flat) == 1:
             return next(iter(flat))
         return self._mk((kind, frozenset(flat)))
+
+    def _merge_recurrences(self, flat: set[int], kind: str) -> set[int]:
+        """``G F a | G F b`` as ``G F (a | b)``, and ``F G a & F G b`` as ``F G (a & b)``
+        (equivalent on every word): one recurrence to track instead of one per operand,
+        which keeps ``G F p0 | ... | G F pn`` at 2 states instead of 2n + 1."""
+        outer, inner = ("G", "F") if kind == "or" else ("F", "G")
+        merged = [a for a in flat if self.nodes[a][0] == outer
+                  and self.kind(self.nodes[a][1]) == inner]
+        if len(merged) < 2:
+            return flat
+        body = [self.nodes[self.nodes[a][1]][1] for a in merged]
+        joined = self.disj(body) if kind == "or" else self.conj(body)
+        wrapped = (self.G(self.F(joined)) if kind == "or" else self.F(self.G(joined)))
+        return (flat - set(merged)) | {wrapped}
 
     def X(self, a: int) -> int:
         return a if a in (TT, FF) else self._mk(("X", a))
@@ -485,14 +555,19 @@ def _to_core(phi: Any, core: _Core, aps: list[Any], ap_ids: dict[Any, int]) -> i
 # -- the symbolic "after" function ----------
 
 
+def _level(u: Any) -> int:
+    """The level of the top variable of ``u``; constants are below every variable."""
+    return sys.maxsize if u == u.bdd.true or u == u.bdd.false else int(u.level)
+
+
 class _Symbolic:
     """BDD encodings: letter variables ``a{i}`` on top, then next-state variables: ``p{i}`` for
     a proposition read at the next step and ``t{j}`` for temporal subformula ``j``."""
 
-    def __init__(self, core: _Core, n_aps: int) -> None:
+    def __init__(self, core: _Core, n_aps: int, backend: str | None = None) -> None:
         self.core = core
         self.n_aps = n_aps
-        self.bdd = new_manager(n_aps)
+        self.bdd = new_manager(n_aps, backend)
         if n_aps:
             self.bdd.declare(*(f"p{i}" for i in range(n_aps)))
         self.true, self.false = self.bdd.true, self.bdd.false
@@ -504,7 +579,13 @@ class _Symbolic:
         self._pairs: dict[tuple[str, str], tuple[Any, Any]] = {}
         self._implied: dict[tuple[tuple[str, int], ...], list[tuple[str, str]]] = {}
         self._care: dict[tuple[tuple[str, int], ...], tuple[dict[str, Any], dict[str, Any]]] = {}
-        self._letter_map = {f"p{i}": self.bdd.var(f"a{i}") for i in range(n_aps)}
+        self.budget = _NO_BUDGET
+        self._resid: dict[int, tuple[int, int, int]] = {}
+        self._lsupp: dict[int, set[str]] = {}
+        #: refuse states whose :meth:`width_bound` exceeds this (None: no bound)
+        self.successor_cap: float | None = None
+        self._letters = [self.bdd.var(f"a{i}") for i in range(n_aps)]
+        self._letter_map = {f"p{i}": self._letters[i] for i in range(n_aps)}
 
     def tvar(self, j: int) -> Any:
         v = self._tvar.get(j)
@@ -523,15 +604,13 @@ class _Symbolic:
         if k == "lit":
             v = self.bdd.var(f"{prefix}{n[1]}")
             return v if n[2] else ~v
-        if k == "and":
-            r = self.true
-            for a in n[1]:
-                r &= rec(a)
-            return r
-        if k == "or":
-            r = self.false
-            for a in n[1]:
-                r |= rec(a)
+        if k in ("and", "or"):
+            # Deepest operands first: each step then adds a node above the result instead of
+            # walking down it (linear, not quadratic, for F p0 | ... | F p9999).
+            parts = sorted((rec(a) for a in n[1]), key=_level, reverse=True)
+            r = self.true if k == "and" else self.false
+            for x in parts:
+                r = (r & x) if k == "and" else (r | x)
             return r
         return None
 
@@ -574,87 +653,195 @@ class _Symbolic:
         return r
 
     def temporal_support(self, u: Any) -> list[int]:
-        return sorted(int(v[1:]) for v in self.bdd.support(u) if v[0] == "t")
+        return sorted(int(v[1:]) for v in support(self.bdd, u) if v[0] == "t")
 
     def successors(self, u: Any) -> list[tuple[Any, Any]]:
         """``[(guard, successor)]`` of state ``u``: distinct successors, disjoint guards."""
         cached = self._succ.get(u)
         if cached is not None:
             return cached
-        sub = dict(self._letter_map)
-        for j in self.temporal_support(u):
-            sub[f"t{j}"] = self.af(j)
-        f = self.bdd.let(sub, u) if sub else u
-        # The letter variables are on top: the nodes below them are the successors.
-        raw = self.bdd._bdd
-        order: list[int] = []  # distinct successor nodes, in depth-first order (true first)
-        seen: set[int] = set()
-        stack = [f.node]
-        while stack:
-            x = stack.pop()
-            if x in seen:
-                continue
-            seen.add(x)
-            level, lo, hi = raw._succ[abs(x)]
-            if lo is None or level >= self.n_aps:
-                order.append(x)
-                continue
-            if x < 0:
-                lo, hi = -lo, -hi
-            stack.append(lo)
-            stack.append(hi)
-        groups: dict[Any, int] = {}
-        group_of: dict[int, int] = {}
-        for x in order:
-            group_of[x] = groups.setdefault(self.normalize(self.bdd._wrap(x)), len(groups))
-        guards = self._guards(f.node, group_of)
-        wrap = self.bdd._wrap
-        out = [(wrap(guards[k]), s) for s, k in groups.items()]
+        self.budget.check()
+        if self.successor_cap is not None:
+            bound = self.width_bound(u)
+            if bound > self.successor_cap:
+                raise TranslationLimitError(
+                    f"a state may have up to {bound:.3g} successors, beyond what the state "
+                    f"limit allows ({self.successor_cap}); raise state_limit (--state-limit) "
+                    "or simplify the formula")
+        parts, kind, rest = self._chain(u)
+        if len(parts) >= CHAIN_PARTS:
+            out = self._merged(self._chain_successors(parts, kind, rest))
+        else:
+            f, order = self._letter_successors(u)
+            groups: dict[Any, int] = {}
+            group_of: dict[Any, int] = {}
+            for x in order:
+                group_of[x] = groups.setdefault(self.normalize(x), len(groups))
+            guards = self._guards(f, group_of)
+            out = [(guards[k], s) for s, k in groups.items()]
         self._succ[u] = out
         return out
 
-    def _guards(self, root: int, group_of: dict[int, int]) -> dict[int, int]:
-        """Per group ``k`` of the nodes below the letter variables of BDD ``root`` (raw node
+    def _letter_successors(self, u: Any) -> tuple[Any, list[Any]]:
+        """``af(u)`` for all letters (letter variables on top) and its nodes below them."""
+        # Only the variables u reads: a substitution of every letter costs the number of
+        # propositions per state (quadratic over the parts of a long disjunction).
+        sub = {v: self._letter_map[v] if v[0] == "p" else self.af(int(v[1:]))
+               for v in support(self.bdd, u)}
+        f = self.bdd.let(sub, u) if sub else u
+        return f, self._below_letters(f)
+
+    def _raw_successors(self, u: Any) -> list[tuple[Any, Any]]:
+        """``[(guard, successor)]`` of ``u`` before normalisation."""
+        if u == self.true or u == self.false:
+            return [(self.true, u)]
+        f, order = self._letter_successors(u)
+        guards = self._guards(f, {x: k for k, x in enumerate(order)})
+        return [(guards[k], x) for k, x in enumerate(order)]
+
+    def _chain(self, u: Any) -> tuple[list[Any], str, Any]:
+        """``u`` as ``l1 | l2 | ... | rest`` or ``l1 & l2 & ... & rest`` for literals ``li``
+        of its top variables (the nodes with a constant child, from the top): ``kind`` is
+        ``"or"`` or ``"and"``, ``parts`` the literals."""
+        parts: list[Any] = []
+        kind = ""
+        x = u
+        while not (x == self.true or x == self.false):
+            _, lo, hi = top(x)
+            v = self.bdd.var(x.var)
+            if hi == self.true and kind != "and":
+                lit, x, kind = v, lo, "or"
+            elif lo == self.true and kind != "and":
+                lit, x, kind = ~v, hi, "or"
+            elif lo == self.false and kind != "or":
+                lit, x, kind = v, hi, "and"
+            elif hi == self.false and kind != "or":
+                lit, x, kind = ~v, lo, "and"
+            else:
+                break
+            parts.append(lit)
+        return parts, kind, x
+
+    def _chain_successors(self, parts: list[Any], kind: str, rest: Any) -> list[tuple[Any, Any]]:
+        """Successors of a long disjunction (conjunction) of literals and a rest, combined
+        from the parts' successors: the successor on a letter is the disjunction
+        (conjunction) of the parts' successors on it. Composing ``af`` into the whole BDD
+        instead walks the letter levels once per part (quadratic: 30 s for
+        ``F p0 | ... | F p9999``). Deepest parts first, so guards grow at the top."""
+        acc = self._raw_successors(rest)
+        for lit in reversed(parts):
+            self.budget.check()
+            nxt: dict[Any, Any] = {}
+            for g2, s2 in self._raw_successors(lit):
+                for g1, s1 in acc:
+                    g = g1 & g2
+                    if g == self.false:
+                        continue
+                    s = (s1 | s2) if kind == "or" else (s1 & s2)
+                    nxt[s] = (nxt[s] | g) if s in nxt else g
+            acc = list(nxt.items())
+            acc = [(g, s) for s, g in acc]
+        return acc
+
+    def _merged(self, raw: list[tuple[Any, Any]]) -> list[tuple[Any, Any]]:
+        """Raw successors normalised, with the guards of equal ones joined."""
+        out: dict[Any, Any] = {}
+        for g, s in raw:
+            n = self.normalize(s)
+            out[n] = (out[n] | g) if n in out else g
+        return [(g, s) for s, g in out.items()]
+
+    def _below_letters(self, f: Any) -> list[Any]:
+        """The distinct nodes of ``f`` below the letter variables (which are on top), in
+        depth-first order, true first: the successors of a state, one per letter class."""
+        true, false, n_aps = self.true, self.false, self.n_aps
+
+        def below(x: Any) -> bool:
+            return bool(x == true or x == false or x.level >= n_aps)
+
+        return [x for x in nodes(self.bdd, f, below) if below(x)]
+
+    def width_bound(self, u: Any) -> float:
+        """An upper bound on the number of distinct successors of state ``u`` (before
+        normalisation), from its BDD alone, without composing it with ``af``: at a node of
+        ``t{j}``, the successor is ``ite(r, hi', lo')`` for each residual ``r`` of
+        ``af(j)`` on a letter class (``hi'`` for ``r`` true, ``lo'`` for false); at a node of
+        ``p{i}``, one of ``hi'`` and ``lo'``. Tight for ``F p0 & ... & F pn`` (2^(n+1)
+        successors, the state count of every construction), n + 2 for ``F p0 | ... | F pn``,
+        and never above the number of letter classes the successors can tell apart."""
+        memo: dict[Any, float] = {}
+        stack = [u]
+        while stack:  # iterative post-order: BDDs of thousands of levels are ordinary
+            x = stack[-1]
+            if x in memo:
+                stack.pop()
+                continue
+            if x == self.true or x == self.false:
+                memo[x] = 1.0
+                stack.pop()
+                continue
+            _, lo, hi = top(x)
+            todo = [y for y in (lo, hi) if y not in memo]
+            if todo:
+                stack.extend(todo)
+                continue
+            stack.pop()
+            var = x.var
+            if var[0] != "t":
+                memo[x] = memo[hi] + memo[lo]
+                continue
+            n_true, n_false, n_other = self._residuals(int(var[1:]))
+            memo[x] = n_true * memo[hi] + n_false * memo[lo] + n_other * memo[hi] * memo[lo]
+        # The product term counts pairs that no single letter produces: the letter classes
+        # (2 to the number of propositions the successors can read) bound it too.
+        letters: set[str] = {v for v in support(self.bdd, u) if v[0] == "p"}
+        for j in self.temporal_support(u):
+            letters |= self._letter_support(j)
+        return min(memo[u], 2.0 ** min(len(letters), 1000))
+
+    def _letter_support(self, j: int) -> set[str]:
+        r = self._lsupp.get(j)
+        if r is None:
+            r = self._lsupp[j] = {v for v in support(self.bdd, self.af(j)) if v[0] == "a"}
+        return r
+
+    def _residuals(self, j: int) -> tuple[int, int, int]:
+        """How many letter classes of ``af(j)`` leave true, false, and anything else."""
+        r = self._resid.get(j)
+        if r is None:
+            nodes = self._below_letters(self.af(j))
+            t = sum(1 for x in nodes if x == self.true)
+            f = sum(1 for x in nodes if x == self.false)
+            r = self._resid[j] = (t, f, len(nodes) - t - f)
+        return r
+
+    def _guards(self, root: Any, group_of: dict[Any, int]) -> dict[int, Any]:
+        """Per group ``k`` of the nodes below the letter variables of BDD ``root`` (node
         ``x`` in group ``group_of[x]``): the letters whose path from ``root`` ends in group
-        ``k``, as a raw BDD (``root`` with the group's nodes made true and the others false).
+        ``k``, as a BDD (``root`` with the group's nodes made true and the others false).
         One pass over the letter nodes, each building only the guards of the groups below it."""
-        raw = self.bdd._bdd
-        succ, pred, find_or_add = raw._succ, raw._pred, raw.find_or_add
-        n_aps = self.n_aps
-        memo: dict[int, dict[int, int]] = {}
+        # Methods, not recursive closures: a closure that calls itself is a reference cycle,
+        # and a cycle holding BDD nodes lets the garbage collector free a CUDD manager
+        # before its nodes.
+        return self._indicator(root, group_of, {})
 
-        def node(level: int, lo: int, hi: int) -> int:
-            # dd's find_or_add, with its two quick answers first: equal children, and a node
-            # that exists (the high edge is never complemented).
-            if lo == hi:
-                return lo
-            if hi < 0:
-                x = pred.get((level, -lo, -hi))
-                if x is not None:
-                    return -x
-            else:
-                x = pred.get((level, lo, hi))
-                if x is not None:
-                    return x
-            return find_or_add(level, lo, hi)
-
-        def ind(x: int) -> dict[int, int]:
-            r = memo.get(x)
-            if r is not None:
-                return r
-            level, lo, hi = succ[abs(x)]
-            if lo is None or level >= n_aps:
-                r = {group_of[x]: 1}
-            else:
-                if x < 0:
-                    lo, hi = -lo, -hi
-                d_lo, d_hi = ind(lo), ind(hi)
-                r = {k: node(level, d_lo.get(k, -1), d_hi.get(k, -1))
-                     for k in d_lo.keys() | d_hi.keys()}
-            memo[x] = r
+    def _indicator(self, x: Any, group_of: dict[Any, int],
+                   memo: dict[Any, dict[int, Any]]) -> dict[int, Any]:
+        r = memo.get(x)
+        if r is not None:
             return r
-
-        return ind(root)
+        false = self.false
+        if x == self.true or x == false or x.level >= self.n_aps:
+            r = {group_of[x]: self.true}
+        else:
+            level, lo, hi = top(x)
+            d_lo = self._indicator(lo, group_of, memo)
+            d_hi = self._indicator(hi, group_of, memo)
+            v = self._letters[level]
+            r = {k: self.bdd.ite(v, d_hi.get(k, false), d_lo.get(k, false))
+                 for k in d_lo.keys() | d_hi.keys()}
+        memo[x] = r
+        return r
 
     def normalize(self, u: Any) -> Any:
         """A canonical representative of ``u`` modulo known implications between its atoms.
@@ -724,23 +911,8 @@ class _Symbolic:
         return r
 
     def _shape(self, f: Any) -> tuple[set[str], int]:
-        """``(bdd.support(f), f.dag_size)`` in one walk over the raw nodes."""
-        raw = self.bdd._bdd
-        succ = raw._succ
-        seen: set[int] = set()
-        levels: set[int] = set()
-        stack = [abs(f.node)]
-        while stack:
-            x = stack.pop()
-            if x in seen:
-                continue
-            seen.add(x)
-            level, lo, hi = succ[x]
-            if lo is not None:
-                levels.add(level)
-                stack.append(abs(lo))
-                stack.append(abs(hi))
-        return {raw.var_at_level(i) for i in levels}, len(seen)
+        """``(bdd.support(f), f.dag_size)``."""
+        return shape(self.bdd, f)
 
     def _eliminate(self, f: Any, atoms: list[tuple[str, int]], support: set[str]) -> Any:
         """Drop atoms that ``f`` does not need on the valuations the known implications
@@ -766,20 +938,17 @@ class _Symbolic:
                 values.setdefault(vj, set()).add(True)
             cached = self._care[key] = (care, values)
         care, values = cached
-        # On raw nodes (the same operations without dd's reference-counted wrappers).
-        raw = bdd._bdd
-        x = f.node
         for v, _ in atoms:
             c = care.get(v)
             if c is None or v not in support:  # f[v := b] is f when v is not in the support
                 continue
-            base = raw.apply("and", x, c.node)
+            base = f & c
             for value in sorted(values[v]):
-                y = raw.cofactor(x, {v: value})
-                if y != x and raw.apply("and", y, c.node) == base:
-                    x = y
+                y = bdd.let({v: value}, f)
+                if y != f and (y & c) == base:
+                    f = y
                     break
-        return f if x == f.node else bdd._wrap(x)
+        return f
 
     def compose_atoms(self, u: Any, fn: Any) -> Any:
         """Replace each temporal atom ``t{j}`` of ``u`` by ``enc(fn(j))``."""
@@ -870,6 +1039,7 @@ class _Builder:
         self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
         self._guesses = 0
+        self._keys_of: dict[Any, Any] = {}
         #: whether any jump was computed (only jumps differ between the constructions)
         self.jumped = False
 
@@ -885,6 +1055,7 @@ class _Builder:
         i = self.ids.get(key)
         if i is not None:
             return i, False
+        self.sym.budget.check()
         if len(self.keys) >= self.limit:
             raise TranslationLimitError(
                 f"the automaton exceeds the state limit of {self.limit} states; raise "
@@ -906,7 +1077,14 @@ class _Builder:
 
     def _state_key(self, u: Any) -> Any:
         """Where formula-state ``u`` lives: the accepting component for syntactic safety and
-        co-safety formulas (no jump needed), the initial component otherwise."""
+        co-safety formulas (no jump needed), the initial component otherwise (memoised:
+        every edge into ``u`` asks)."""
+        r = self._keys_of.get(u)
+        if r is None:
+            r = self._keys_of[u] = self._place(u)
+        return r
+
+    def _place(self, u: Any) -> Any:
         has_mu, has_nu = self._kinds(u)
         if not has_mu:
             return _Acc(u, (), 0, self.sym.true, True)
@@ -922,6 +1100,7 @@ class _Builder:
         self.jumped = True
         r = self._jump_cache.get(u)
         if r is None:
+            self._guesses = 0  # the guess budget is per state
             r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
             self._jump_cache[u] = r
         return r
@@ -1033,36 +1212,35 @@ class _Builder:
         ``gs``: ``G F p0 & ... & G F pn`` takes n + 1 steps, not 2^n."""
         core, sym = self.core, self.sym
         out: list[tuple[tuple[int, ...], frozenset[int], Any, dict[int, int]]] = []
-
-        def main_of(gs: frozenset[int]) -> tuple[Any, dict[int, int]]:
-            memo: dict[int, int] = {}
-            f = sym.compose_atoms(c, lambda j: core.gsub(j, gs, memo))
-            return f, memo
-
-        def go(k: int, chosen: tuple[int, ...]) -> None:
+        stack: list[tuple[int, tuple[int, ...]]] = [(0, ())]
+        while stack:  # depth first, the branch with gammas[k] in gs first
+            k, chosen = stack.pop()
             self._count_guess()
             gs = frozenset(gammas[i] for i in chosen)
-            main, memo = main_of(gs | frozenset(gammas[k:]))
+            optimistic = gs | frozenset(gammas[k:])
+            memo: dict[int, int] = {}
+            main = sym.compose_atoms(
+                c, lambda j, gs=optimistic, memo=memo: core.gsub(j, gs, memo))
             if main == sym.false:
-                return
+                continue
             if k == len(gammas):
                 out.append((chosen, gs, sym.normalize(main), memo))
-                return
-            go(k + 1, (*chosen, k))
-            go(k + 1, chosen)
-
-        go(0, ())
+                continue
+            stack.append((k + 1, chosen))
+            stack.append((k + 1, (*chosen, k)))
         out.sort(key=lambda r: (len(r[0]), r[0]))
         return [(gs, main, memo) for _, gs, main, memo in out if main != sym.false]
 
     def _count_guess(self) -> None:
-        """One more node of a jump-guess search; past :data:`MAX_JUMP_GUESSES` the
-        translation stops (the guesses of one state are exponential in the worst case)."""
+        """One more node of a jump-guess search; past :data:`MAX_JUMP_GUESSES` for one state
+        the translation stops (the guesses of a state are exponential in the worst case)."""
         self._guesses += 1
+        self.sym.budget.check()
         if self._guesses > MAX_JUMP_GUESSES:
             raise TranslationLimitError(
-                f"the jump guesses exceed {MAX_JUMP_GUESSES} (the formula nests too many "
-                "F/U/M/G/R/W subformulas that must be guessed together); simplify the formula"
+                f"the jump guesses of a state exceed {MAX_JUMP_GUESSES} (the formula nests "
+                "too many F/U/M/G/R/W subformulas that must be guessed together); simplify "
+                "the formula"
             )
 
     def _acc_successors(self, key: _Acc) -> list[tuple[Any, _Acc]]:
@@ -1135,33 +1313,12 @@ class _Builder:
         disjunct of the positive part of its path. Letter conditions are not split further:
         ``(a | b) & G c`` is one disjunct, not two. Disjuncts implied by a smaller one go."""
         bdd, sym = self.bdd, self.sym
-        memo: dict[Any, set[frozenset[str]] | None] = {}
-
-        def sets(f: Any) -> set[frozenset[str]] | None:
-            if f == sym.false:
-                return set()
-            if f == sym.true:
-                return {frozenset()}
-            if f in memo:
-                return memo[f]
-            var = f.var
-            hi = sets(bdd.let({var: True}, f))
-            lo = sets(bdd.let({var: False}, f))
-            out: set[frozenset[str]] | None = None
-            if hi is not None and lo is not None:
-                out = {t | {var} for t in hi} if var[0] == "t" else set(hi)
-                out |= lo
-                if len(out) > limit:
-                    out = None
-            memo[f] = out
-            return out
-
-        found = sets(u)
+        found = self._cube_sets(u, limit, {})
         if found is None:
             return None
         parts: dict[frozenset[str], Any] = {}
         for t in sorted(found, key=lambda t: (len(t), sorted(t))):
-            sub = {v: v in t for v in bdd.support(u) if v[0] == "t"}
+            sub = {v: v in t for v in support(bdd, u) if v[0] == "t"}
             parts[t] = bdd.let(sub, u) if sub else u
         out = []
         for t, cond in parts.items():
@@ -1172,6 +1329,29 @@ class _Builder:
                 cube &= bdd.var(v)
             out.append(cube)
         return list(dict.fromkeys(out))
+
+    def _cube_sets(self, f: Any, limit: int,
+                   memo: dict[Any, set[frozenset[str]] | None]) -> set[frozenset[str]] | None:
+        """The sets of temporal atoms on the positive parts of the paths of ``f`` to true
+        (None: more than ``limit``); a method, not a closure (see :meth:`_Symbolic._guards`)."""
+        sym, bdd = self.sym, self.bdd
+        if f == sym.false:
+            return set()
+        if f == sym.true:
+            return {frozenset()}
+        if f in memo:
+            return memo[f]
+        var = f.var
+        hi = self._cube_sets(bdd.let({var: True}, f), limit, memo)
+        lo = self._cube_sets(bdd.let({var: False}, f), limit, memo)
+        out: set[frozenset[str]] | None = None
+        if hi is not None and lo is not None:
+            out = {t | {var} for t in hi} if var[0] == "t" else set(hi)
+            out |= lo
+            if len(out) > limit:
+                out = None
+        memo[f] = out
+        return out
 
     def _cube_jumps(self, u: Any) -> list[_Acc]:
         sym = self.sym
@@ -1358,6 +1538,9 @@ def translate(
     state_limit: int = DEFAULT_STATE_LIMIT,
     reduce: bool = True,
     construction: str = "auto",
+    max_seconds: float | None = None,
+    max_memory_mb: float | None = None,
+    backend: str | None = None,
 ) -> LDBA:
     """An LDBA accepting exactly the words (label sequences) that satisfy ``phi``.
 
@@ -1374,6 +1557,17 @@ def translate(
     GF obligations), ``"breakpoint"`` (SEJK16-style jumps guessing the G-subformulas, with a
     breakpoint monitor), or ``"auto"`` (both, keep the smaller automaton; where no state
     needs a jump the two are the same automaton, and only the first is built).
+
+    ``max_seconds`` and ``max_memory_mb`` bound the translation's time and the growth of
+    the process's resident memory (None: no bound); past either, it stops with a
+    :class:`TranslationBudgetError` (a :class:`TranslationLimitError`). They are checked at
+    every new state, successor computation and jump guess, so one BDD operation can run
+    over (a state whose successors could exceed 64 times the state limit is refused before
+    it is composed). ``backend`` picks the BDD package (:mod:`automata.bdd`: ``"cudd"``
+    where it imports, else ``"python"``); both give the same automaton.
+
+    >>> translate("G F a & G F b").n_states
+    3
     """
     from automata.formula import Formula
 
@@ -1387,17 +1581,24 @@ def translate(
         raise LDBAError(f"state_limit must be positive, got {state_limit}")
     if construction not in ("auto", "master", "breakpoint"):
         raise LDBAError(f"construction must be auto, master or breakpoint, not {construction!r}")
+    for name, value in (("max_seconds", max_seconds), ("max_memory_mb", max_memory_mb)):
+        if value is not None and not (isinstance(value, int | float) and value > 0):
+            raise LDBAError(f"{name} must be a positive number or None, got {value!r}")
+    budget = _Budget(max_seconds, max_memory_mb)
     if construction != "auto":
-        return _translate_one(phi, state_limit, reduce, construction)[1]()
+        return _translate_one(phi, state_limit, reduce, construction, budget, backend)[1]()
     best: tuple[int, Callable[[], LDBA]] | None = None
     error: TranslationLimitError | None = None
     for mode in ("master", "breakpoint"):
         # The second construction only matters if it can win: bound its exploration.
         limit = state_limit if best is None else min(state_limit, 4 * best[0] + 64)
         try:
-            n, finish, jumped = _translate_one(phi, limit, reduce, mode)
+            n, finish, jumped = _translate_one(phi, limit, reduce, mode, budget, backend)
+        except TranslationBudgetError:
+            raise  # a budget is for the whole translation: no silent fallback on the clock
         except TranslationLimitError as e:
-            error = error or e
+            # Without its traceback: frames that hold BDD nodes would form a cycle with it.
+            error = error or e.with_traceback(None)
             continue
         if best is None or n < best[0]:
             best = (n, finish)
@@ -1412,7 +1613,8 @@ def translate(
 
 
 def _translate_one(
-    phi: Any, state_limit: int, reduce: bool, construction: str
+    phi: Any, state_limit: int, reduce: bool, construction: str,
+    budget: _Budget = _NO_BUDGET, backend: str | None = None,
 ) -> tuple[int, Callable[[], LDBA], bool]:
     """One construction: the number of states, a function that finishes the automaton
     (describing its states, which only the automaton kept needs), and whether any jump was
@@ -1428,7 +1630,12 @@ def _translate_one(
     sys.setrecursionlimit(max(old_limit, 20_000))
     try:
         root = _to_core(flat, core, aps, ap_ids)
-        sym = _Symbolic(core, len(aps))
+        sym = _Symbolic(core, len(aps), backend)
+        sym.budget = budget
+        # A state with more successors than this cannot fit the state limit unless nearly
+        # all of them coincide after normalisation: refused before composing (one BDD
+        # operation that builds 2^n nodes cannot be interrupted).
+        sym.successor_cap = SUCCESSOR_CAP_FACTOR * state_limit
         builder = _Builder(sym, state_limit, construction)
         start = builder.build(root)
     finally:
@@ -1489,28 +1696,24 @@ def _state_text(builder: _Builder, u: Any) -> str:
         return "tt"
     if u == sym.false:
         return "ff"
-    support = sorted(bdd.support(u))
-    if len(support) > 12:
-        return f"<{len(support)} subformulas>"
-    # The paths to true, on raw nodes (cofactors by the top variable are the children; a
-    # negative node is the complement of its children).
-    raw = bdd._bdd
+    n_vars = len(support(bdd, u))
+    if n_vars > 12:
+        return f"<{n_vars} subformulas>"
+    # The paths to true (cofactors by the top variable are the children).
     texts: dict[int, str] = {}
     terms = []
-    stack: list[tuple[int, list[str]]] = [(u.node, [])]
+    stack: list[tuple[Any, list[str]]] = [(u, [])]
     while stack:
         f, lits = stack.pop()
-        if f == -1:
+        if f == sym.false:
             continue
-        if f == 1:
+        if f == sym.true:
             terms.append(" & ".join(lits) if lits else "tt")
             continue
-        level, lo, hi = raw._succ[abs(f)]
-        if f < 0:
-            lo, hi = -lo, -hi
+        level, lo, hi = top(f)
         text = texts.get(level)
         if text is None:
-            text = texts[level] = _var_text(builder, raw.var_at_level(level))
+            text = texts[level] = _var_text(builder, bdd.var_at_level(level))
         stack.append((lo, [*lits, f"!{text}"]))
         stack.append((hi, [*lits, text]))
     if len(terms) == 1:

@@ -91,6 +91,10 @@ class TranslationLimitError(LDBAError):
     """The automaton would exceed the configured state limit."""
 
 
+class TranslationBudgetError(TranslationLimitError):
+    """A translation ran past its time or memory budget (``max_seconds``, ``max_memory_mb``)."""
+
+
 
 class MonteCarloError(IltlError, ValueError):
     """A Monte Carlo setting out of range (confidence, precision, budget, horizon, ...)."""

@@ -1,0 +1,157 @@
+"""BDD managers for automata guards and the translator's state formulas.
+
+Two backends of the ``dd`` package behind one small interface:
+
+* ``"cudd"`` -- ``dd.cudd``, the Cython wrapper of CUDD that ships in dd's wheels: the
+  default wherever it imports;
+* ``"python"`` -- ``dd.autoref``, dd's pure-Python BDD: the fallback.
+
+Both give the same automata (a test compares them on the benchmark formulas): the
+translator only uses what the two have in common, through :func:`top` and :func:`shape`
+where it walks a BDD's nodes. The environment variable ``ILTL_BDD`` (``cudd`` or
+``python``) overrides the default, e.g. to compare the two.
+
+>>> bdd = new_manager(2, backend="python")
+>>> u = bdd.var("a0") & ~bdd.var("a1")
+>>> level, low, high = top(u)
+>>> level, low == bdd.false, high == ~bdd.var("a1")
+(0, True, True)
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+from toolkit.errors import LDBAError
+
+__all__ = ["BACKENDS", "default_backend", "new_manager", "backend_of", "top", "shape", "support",
+           "nodes"]
+
+#: The backends :func:`new_manager` knows, in order of preference.
+BACKENDS = ("cudd", "python")
+
+_QUIET: list[type] = []
+
+
+def _cudd_available() -> bool:
+    try:
+        import dd.cudd  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def default_backend() -> str:
+    """``ILTL_BDD`` if set, else ``"cudd"`` where ``dd.cudd`` imports, else ``"python"``."""
+    chosen = os.environ.get("ILTL_BDD", "").strip().lower()
+    if chosen:
+        if chosen not in BACKENDS:
+            raise LDBAError(f"ILTL_BDD={chosen!r}: expected one of {', '.join(BACKENDS)}")
+        return chosen
+    return "cudd" if _cudd_available() else "python"
+
+
+def _quiet_class() -> type:
+    import dd.bdd
+
+    class _QuietBDD(dd.bdd.BDD):
+        # dd asserts at deletion that no node is still referenced; caches and the garbage
+        # collector's order make that assertion fire spuriously at interpreter exit, where dd's
+        # own ``inspect.stack()`` can also fail (KeyError '__main__'): nothing to report then.
+        def __del__(self) -> None:
+            try:
+                super().__del__()
+            except Exception:  # noqa: BLE001
+                pass
+
+    return _QuietBDD
+
+
+def new_manager(n_aps: int, backend: str | None = None) -> Any:
+    """A BDD manager with the letter variables ``a0 .. a{n-1}`` declared first (on top) and
+    dynamic reordering off (the translator reads successors below the letter levels)."""
+    backend = backend or default_backend()
+    if backend == "cudd":
+        if not _cudd_available():
+            raise LDBAError("the BDD backend 'cudd' needs dd.cudd, which does not import here "
+                            "(dd's wheels ship it; a source build needs CUDD)")
+        import dd.cudd
+
+        bdd = dd.cudd.BDD()
+    elif backend == "python":
+        import dd.autoref
+
+        bdd = dd.autoref.BDD()
+        if not _QUIET:
+            _QUIET.append(_quiet_class())
+        bdd._bdd.__class__ = _QUIET[0]
+    else:
+        raise LDBAError(f"unknown BDD backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    bdd.configure(reordering=False)
+    if n_aps:
+        bdd.declare(*(f"a{i}" for i in range(n_aps)))
+    return bdd
+
+
+def backend_of(bdd: Any) -> str:
+    """``"cudd"`` or ``"python"``: the backend of manager ``bdd``."""
+    return "cudd" if type(bdd).__module__ == "dd.cudd" else "python"
+
+
+def top(u: Any) -> tuple[int, Any, Any]:
+    """``(level, low, high)`` of a non-constant BDD ``u``: the level of its top variable and
+    the cofactors of ``u`` by that variable (false, true). Both backends store complemented
+    edges and give the children of the regular node: the complement is applied here."""
+    level, low, high = u.bdd.succ(u)
+    if u.negated:
+        return level, ~low, ~high
+    return level, low, high
+
+
+def shape(bdd: Any, u: Any) -> tuple[set[str], int]:
+    """``(support, number of nodes)`` of BDD ``u``: linear in the size of ``u``
+    (``dd.cudd``'s ``support`` loops over every declared variable, which is quadratic for
+    formulas with thousands of subformulas)."""
+    if len(bdd.vars) <= _FEW_VARS:
+        return set(bdd.support(u)), int(u.dag_size)
+    seen = nodes(bdd, u)
+    names = {x.var for x in seen if x != bdd.true and x != bdd.false}
+    # dd counts nodes, and a node and its complement are one node (complemented edges)
+    size = len({~x if x.negated else x for x in seen})
+    return names, size
+
+
+def nodes(bdd: Any, u: Any, stop: Callable[[Any], bool] | None = None) -> list[Any]:
+    """The distinct sub-BDDs of ``u`` (``u`` itself and its cofactors down to the
+    constants), depth first, the high cofactor first; below a node for which ``stop`` holds,
+    the walk does not go on."""
+    true, false = bdd.true, bdd.false
+    order: list[Any] = []
+    seen: set[Any] = set()
+    stack = [u]
+    while stack:
+        x = stack.pop()
+        if x in seen:
+            continue
+        seen.add(x)
+        order.append(x)
+        if x == true or x == false or (stop is not None and stop(x)):
+            continue
+        _, lo, hi = top(x)
+        stack.append(lo)
+        stack.append(hi)
+    return order
+
+
+def support(bdd: Any, u: Any) -> set[str]:
+    """The variables BDD ``u`` depends on: the backend's own where the manager has few
+    variables (it loops over all of them), a walk over the nodes of ``u`` otherwise."""
+    if len(bdd.vars) <= _FEW_VARS:
+        return set(bdd.support(u))
+    return shape(bdd, u)[0]
+
+
+#: Up to this many declared variables, the backend's ``support`` beats a walk in Python.
+_FEW_VARS = 256
