@@ -59,6 +59,33 @@ _VMIN = sympy.Function("_vmin")
 _VMAX = sympy.Function("_vmax")
 
 
+def _numpy_min_max(e: Any) -> Any:
+    """``e`` with each ``Min``/``Max`` as ``_vmin``/``_vmax``: numpy reductions over the
+    columns, linear in the number of arguments (sympy would print a nested ``Piecewise``).
+
+    Why not ``e.replace(sympy.Max, _VMAX)``: it first rebuilds a ``Max`` whose arguments
+    changed (a ``Min`` among them) with sympy's evaluation, which compares them pairwise.
+    """
+    memo: dict[Any, Any] = {}
+
+    def walk(x: Any) -> Any:
+        if not x.args:
+            return x
+        if x not in memo:
+            args = [walk(a) for a in x.args]
+            if isinstance(x, sympy.Max):
+                memo[x] = _VMAX(*args)
+            elif isinstance(x, sympy.Min):
+                memo[x] = _VMIN(*args)
+            elif all(a is b for a, b in zip(args, x.args, strict=True)):
+                memo[x] = x
+            else:
+                memo[x] = x.func(*args)
+        return memo[x]
+
+    return walk(e)
+
+
 def _feature_values(B: np.ndarray, features: Sequence[Feature]) -> list[np.ndarray]:
     cols: list[np.ndarray] = []
     ent: np.ndarray | None = None
@@ -311,7 +338,7 @@ def labeler(
     for r in rels:
         exprs.extend((r.lhs, r.rhs))
     bound = bind_expression(exprs, model)
-    tup = bound.expr.replace(sympy.Min, _VMIN).replace(sympy.Max, _VMAX)
+    tup = _numpy_min_max(bound.expr)
     fn = sympy.lambdify(
         bound.symbols,
         list(tup.args),

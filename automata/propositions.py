@@ -26,14 +26,17 @@ Python code are converted the same way from their shortest decimal form.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import sympy
+from sympy.core.operations import ShortCircuit
 
 from toolkit.errors import FormulaError, ModelError
 
@@ -56,6 +59,9 @@ __all__ = [
     "Feature",
     "BoundExpression",
     "bind_expression",
+    "min_max",
+    "build_node",
+    "replace_atoms",
     "MAX_NUMBER_BITS",
 ]
 
@@ -210,7 +216,7 @@ def to_expr(x: Any) -> sympy.Expr:
         if not isinstance(x, sympy.Expr):
             raise FormulaError(f"{x} is not an arithmetic expression")
         floats = x.atoms(sympy.Float)
-        e = x.xreplace({f: _float_to_rational(float(f)) for f in floats}) if floats else x
+        e = replace_atoms(x, {f: _float_to_rational(float(f)) for f in floats}) if floats else x
     else:
         raise FormulaError(f"cannot use {type(x).__name__} {x!r} as a belief expression")
     check_expression(e)
@@ -221,7 +227,7 @@ def _rebuild_once(x: Any, memo: dict[Any, Any]) -> Any:
     if not x.args or isinstance(x, BeliefSymbol | sympy.Rational):
         return x
     if x not in memo:
-        memo[x] = x.func(*(_rebuild_once(a, memo) for a in x.args))
+        memo[x] = build_node(x.func, [_rebuild_once(a, memo) for a in x.args])
     return memo[x]
 
 
@@ -238,6 +244,171 @@ def _rebuild(e: Any) -> Any:
         check_expression(new)
         e = new
     return e
+
+
+# -- min and max without pairwise comparisons ---------------------------------------------------
+#
+# sympy's Max(*xs) keeps the arguments that no other one dominates, testing every pair with
+# symbolic inequalities (``MinMaxBase._find_localzeros``, about a millisecond a pair): max over
+# 256 beliefs took 172 s to parse. Here a pair is first probed numerically: values of both
+# arguments at a few points of their symbols' domains where one is clearly above the other and
+# clearly below elsewhere prove that no sound test (sympy's are sound) can order them, so
+# sympy's test would say "unrelated" and is skipped. Only the other pairs are compared by
+# sympy, and the result is the very expression sympy builds.
+
+#: Number of sample points at which arguments are probed.
+_PROBE_POINTS = 32
+
+_Probe = tuple[np.ndarray, np.ndarray]  # values (NaN where undefined or untrusted), scale
+_UFUNCS = ((sympy.Add, np.add), (sympy.Mul, np.multiply), (sympy.Min, np.minimum),
+           (sympy.Max, np.maximum))
+
+
+class _Prober:
+    """Values of expressions at sample points of their symbols' domains, with the largest
+    magnitude met in computing them (rounding errors are far below 1e-7 of it); None for an
+    expression it cannot evaluate. Logarithms and non-integer powers of values near 0 are
+    ill-conditioned: NaN there, as where the value is undefined."""
+
+    def __init__(self) -> None:
+        self.memo: dict[Any, _Probe | None] = {}
+        self.rng = np.random.default_rng(0)
+
+    def symbol(self, x: sympy.Symbol) -> np.ndarray | None:
+        """Samples inside the domain of ``x``, spread over 1e-6 .. 1e6 in size (so that small
+        thresholds, offsets and factors show), or None unless the domain is an interval of
+        reals."""
+        if not (x.is_real and x.is_integer is None and x.is_rational is None
+                and x.is_algebraic is None):
+            return None
+        vals = 10.0 ** self.rng.uniform(-6.0, 6.0, _PROBE_POINTS)
+        if x.is_nonpositive:
+            return -vals
+        if x.is_nonnegative:
+            return vals
+        return vals * self.rng.choice([-1.0, 1.0], _PROBE_POINTS)
+
+    def __call__(self, e: Any) -> _Probe | None:
+        if e in self.memo:
+            return self.memo[e]
+        kids: list[_Probe] = []
+        for a in e.args:
+            k = self(a)
+            if k is None:
+                self.memo[e] = None
+                return None
+            kids.append(k)
+        with np.errstate(all="ignore"):
+            out = self._node(e, kids)
+        if out is not None:
+            v = np.where(np.isfinite(out[0]), out[0], np.nan)
+            out = (v, np.fmax(out[1], np.abs(v)))
+        self.memo[e] = out
+        return out
+
+    def _node(self, e: Any, kids: list[_Probe]) -> _Probe | None:
+        vals = [k[0] for k in kids]
+        scale = functools.reduce(np.maximum, [k[1] for k in kids], np.zeros(_PROBE_POINTS))
+        if isinstance(e, sympy.Symbol):
+            s = self.symbol(e)
+            return None if s is None else (s, np.abs(s))
+        if isinstance(e, sympy.Rational | sympy.Float) or e is sympy.E:
+            x = float(e)
+            return np.full(_PROBE_POINTS, x), np.full(_PROBE_POINTS, abs(x))
+        if isinstance(e, sympy.Abs | sympy.exp):
+            return (np.abs(vals[0]) if isinstance(e, sympy.Abs) else np.exp(vals[0])), scale
+        if isinstance(e, sympy.Add | sympy.Mul | sympy.Min | sympy.Max):
+            ufunc = next(f for c, f in _UFUNCS if isinstance(e, c))
+            return functools.reduce(ufunc, vals), scale
+        if not isinstance(e, sympy.Pow | sympy.log):
+            return None
+        base, near_zero = vals[0], 1e-3 * (1.0 + kids[0][1])
+        if isinstance(e, sympy.log):
+            v = np.where(base > near_zero, np.log(base), np.nan)
+        elif e.exp.is_Integer and e.exp > 0:
+            v = np.power(base, vals[1])
+        elif e.exp.is_Integer:
+            v = np.where(np.abs(base) > near_zero, np.power(base, vals[1]), np.nan)
+        else:
+            v = np.where(base > near_zero, np.power(base, vals[1]), np.nan)
+        return v, scale
+
+
+def _local_zeros(cls: Any, values: Iterable[Any]) -> list[Any]:
+    """The arguments that no other one dominates, as sympy's ``_find_localzeros`` finds them.
+
+    The same greedy pass over ``values`` in the same order, with the same pairwise test
+    (``cls._is_connected``), except for pairs that :class:`_Prober` shows to be unrelated (see
+    above). Which zeros a new value replaces depends on each pair alone, so skipping pairs
+    known to be unrelated changes nothing.
+    """
+    items = list(values)
+    prober = _Prober()
+    Z = np.full((len(items), _PROBE_POINTS), np.nan)  # the zeros' values, row by row
+    S = np.zeros((len(items), _PROBE_POINTS))  # and their scales
+    alive = np.zeros(len(items), dtype=bool)
+    zeros: list[Any] = []
+    for v in items:
+        m = len(zeros)
+        probe = prober(v)
+        maybe = alive[:m].copy()
+        if probe is not None and m:
+            d = Z[:m] - probe[0]
+            tol = 1e-7 * (1.0 + S[:m] + probe[1])
+            maybe &= ~((d > tol).any(axis=1) & (d < -tol).any(axis=1))
+        is_new = True
+        beaten: list[int] = []
+        for i in np.flatnonzero(maybe):
+            z = zeros[i]
+            if v is z:
+                is_new = False
+                continue
+            con = cls._is_connected(v, z)
+            if con:
+                is_new = False
+                if con is True or con == cls:
+                    beaten.append(int(i))
+        alive[beaten] = False
+        if is_new or beaten:
+            zeros.append(v)
+            alive[m] = True
+            if probe is not None:
+                Z[m], S[m] = probe
+    return [z for z, keep in zip(zeros, alive, strict=False) if keep]
+
+
+def min_max(cls: Any, args: Iterable[sympy.Expr]) -> sympy.Expr:
+    """``cls(*args)`` for ``cls`` sympy's ``Min`` or ``Max``: the very expression sympy builds,
+    without comparing symbolically the pairs of arguments that are plainly unrelated.
+
+    Why the same expression and not a cheaper canonical form of our own: sympy rebuilds
+    ``Max`` with its own evaluation wherever it rebuilds a tree (``xreplace``, ``subs``,
+    ``replace``), and tests and users compare parsed formulas with ``sympy.Max(...)``; an
+    expression that is already sympy's canonical form stays equal through all of that.
+    The steps are sympy's (``MinMaxBase.__new__``): flatten and drop identities, collapse
+    nested ``Min``/``Max`` (only when some argument is one: otherwise that step only sorts),
+    keep the arguments that no other one dominates (:func:`_local_zeros`), sort.
+    """
+    items = list(args)
+    for a in items:
+        if not isinstance(a, sympy.Basic):
+            raise TypeError(f"{cls.__name__}: {a!r} is not a sympy expression")
+    try:
+        flat = frozenset(cls._new_args_filter(items))
+    except ShortCircuit:
+        return cls.zero
+    if any(isinstance(a, sympy.Min | sympy.Max) for a in flat):
+        zeros = _local_zeros(cls, cls._collapse_arguments(flat))
+    else:
+        zeros = _local_zeros(cls, sympy.ordered(flat))
+    return cls(*zeros, evaluate=False)
+
+
+def build_node(func: Any, args: Sequence[Any]) -> Any:
+    """``func(*args)`` with sympy's evaluation; ``Min`` and ``Max`` through :func:`min_max`."""
+    if func is sympy.Max or func is sympy.Min:
+        return min_max(func, args)
+    return func(*args)
 
 
 _ALLOWED_FUNCS = sympy.exp | sympy.log | sympy.Min | sympy.Max | sympy.Abs
@@ -387,5 +558,28 @@ def bind_expression(exprs: Iterable[sympy.Expr], model: POMDP) -> BoundExpressio
         if feat not in features:
             features[feat] = sympy.Symbol(f"f{len(features)}", real=True)
         mapping[s] = features[feat]
-    tup = sympy.Tuple(*exprs).xreplace(mapping)
+    tup = replace_atoms(sympy.Tuple(*exprs), mapping)
     return BoundExpression(tup, tuple(features.values()), tuple(features))
+
+
+def replace_atoms(e: Any, mapping: dict[Any, Any]) -> Any:
+    """``e.xreplace(mapping)`` for a mapping of atoms (symbols, numbers), rebuilding the
+    changed nodes through :func:`build_node`.
+
+    Why not ``xreplace``: it rebuilds every ``Max`` it changes with sympy's pairwise
+    evaluation (quadratic in the number of arguments).
+    """
+    memo: dict[Any, Any] = {}
+
+    def walk(x: Any) -> Any:
+        if x in mapping:
+            return mapping[x]
+        if not x.args:
+            return x
+        if x not in memo:
+            args = [walk(a) for a in x.args]
+            same = all(a is b for a, b in zip(args, x.args, strict=True))
+            memo[x] = x if same else build_node(x.func, args)
+        return memo[x]
+
+    return walk(e)

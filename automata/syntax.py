@@ -67,6 +67,7 @@ from automata.propositions import (
     check_product,
     decimal_to_rational,
     entropy,
+    min_max,
 )
 from toolkit.errors import FormulaSyntaxError
 
@@ -530,10 +531,8 @@ class _Builder:
                 e = sympy.sqrt(xs[0])
             elif name == "abs":
                 e = sympy.Abs(xs[0])
-            elif name == "min":
-                e = sympy.Min(*xs)
-            else:
-                e = sympy.Max(*xs)
+            else:  # sympy's own Min(*xs) compares every pair of arguments: see min_max
+                e = min_max(sympy.Min if name == "min" else sympy.Max, xs)
         except (TypeError, ValueError) as err:
             raise _Problem(f"{name}: {err}", _pos(tok)) from None
         return self._expr(e, _pos(tok), depth)
