@@ -280,7 +280,7 @@ def _sizes(max_n: int) -> list[int]:
     return ns
 
 
-def main() -> None:
+def _arguments() -> tuple[argparse.Namespace, list[str]]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--families", default=",".join(FAMILIES),
                     help="comma-separated family names (default: all of automata.families)")
@@ -302,7 +302,11 @@ def main() -> None:
     if args.max_n < 1 or args.timeout <= 0 or args.memory_mb < 0 or args.state_limit < 1:
         raise SystemExit("--max-n, --timeout and --state-limit must be positive, "
                          "--memory-mb at least 0")
+    return args, names
 
+
+def main() -> None:
+    args, names = _arguments()
     try:
         import spot
 

@@ -85,7 +85,8 @@ def _commands() -> tuple[tuple[str, dict[str, str], Callable[[argparse.ArgumentP
          _simulate_arguments, _cmd_simulate),
         ("translate", {
             "help": "translate an iLTL formula to an LDBA (HOA on standard output by default)",
-            "description": "Translate an iLTL formula to a limit-deterministic Büchi automaton.",
+            "description": "Translate an iLTL formula, or a file of them (-F, one a line), to "
+            "limit-deterministic Büchi automata, or tabulate their sizes (--stats).",
         }, _translate_arguments, _cmd_translate),
         ("render", {"help": "draw an automaton (from a formula or a .hoa file)"},
          _render_arguments, _cmd_render),
@@ -144,8 +145,32 @@ def _simulate_arguments(p: argparse.ArgumentParser) -> None:
 _FORMATS = ("hoa", "dot", "svg", "png", "pdf", "tikz", "json", "text")
 
 
+def _positive(kind: type, what: str) -> Callable[[str], float]:
+    """An argparse ``type``: a positive ``kind`` (int or float; floats may be ``inf``, no
+    limit); anything else is a one-line usage error."""
+
+    def convert(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive {what}, got {text!r}") from None
+        if not value > 0:  # also refuses nan
+            raise argparse.ArgumentTypeError(f"expected a positive {what}, got {text!r}")
+        return value
+
+    return convert
+
+
 def _translate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("formula", metavar="FORMULA", help="e.g. 'F G (P(hazard) < 0.1)'")
+    p.add_argument("formula", metavar="FORMULA", nargs="?",
+                   help="e.g. 'F G (P(hazard) < 0.1)', or a .hoa file (give FORMULA or -F)")
+    p.add_argument("-F", "--file", action="append", default=[], dest="files", metavar="FILE",
+                   help="translate the formulas of FILE, one a line ('-': standard input; "
+                        "blank lines and lines starting with # are skipped); repeatable")
+    p.add_argument("--stats", nargs="?", const="csv", choices=("csv", "json"), default=None,
+                   help="print a table, one row per formula (states, edges, jumps, accepting "
+                        "states, propositions, deterministic, seconds, status) instead of "
+                        "the automata (bare --stats: csv)")
     p.add_argument("--format", choices=list(_FORMATS), default=None,
                    help="output format (default: from the -o suffix, else hoa)")
     p.add_argument("-o", "--output", type=Path, help="write here instead of standard output")
@@ -153,8 +178,19 @@ def _translate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", help="a model (file or built-in domain) for --simplex")
     p.add_argument("--simplex", action="store_true",
                    help="drop letters no belief of --model can produce (linear relations: LP)")
-    p.add_argument("--state-limit", type=int, default=None,
+    p.add_argument("--state-limit", type=_positive(int, "integer"), default=None, metavar="N",
                    help="stop with an error beyond this many states (default 20000)")
+    p.add_argument("--time-limit", type=_positive(float, "number of seconds"), default=600.0,
+                   metavar="SECONDS",
+                   help="stop a translation after this many seconds (per formula; default "
+                        "600; inf: no limit)")
+    p.add_argument("--memory-limit", type=_positive(float, "number of megabytes"),
+                   default=8000.0, metavar="MB",
+                   help="stop a translation whose memory grows by more than this many MB "
+                        "(per formula; default 8000; inf: no limit)")
+    p.add_argument("--bdd", choices=("cudd", "python"), default=None,
+                   help="the BDD package (default: cudd where it imports, else python; the "
+                        "environment variable ILTL_BDD also picks one)")
     _common(p)
 
 
@@ -349,7 +385,7 @@ def _summary(model: POMDP) -> dict[str, Any]:
 def _cmd_info(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     model = load_model(args.model, args.renormalize)
-    info = _summary(model) | {"load_seconds": round(time.perf_counter() - t0, 4)}
+    info: dict[str, Any] = {**_summary(model), "load_seconds": round(time.perf_counter() - t0, 4)}
     if args.json:
         print(json.dumps(info))
         return 0
@@ -414,37 +450,84 @@ def _print_trajectory(model: POMDP, traj: Any) -> None:
         )
 
 
-def parse_formula(text: str, aps: Sequence[str] = (), where: str = "formula") -> Any:
-    """Parse a formula and apply ``--ap NAME=RELATION`` definitions; one-line errors."""
-    from automata import substitute
-    from automata.formula import Prop, atoms
-    from automata.syntax import FormulaSyntaxError, parse
+def _syntax_error(e: Any, where: str, first_line: int = 1) -> Exception:
+    """A :class:`FormulaSyntaxError` of text that starts at line ``first_line`` of ``where``,
+    as a one-line ``WHERE:LINE:COLUMN: REASON`` error (raise it ``from e``: the class of
+    ``__cause__`` names the error in ``--stats`` rows)."""
+    from toolkit.errors import ParseError
+
+    return ParseError(e.reason, file=where, line=first_line + e.line - 1, column=e.column)
+
+
+def _ap_specs(aps: Sequence[str]) -> list[tuple[str, str]]:
+    """``--ap NAME=RELATION`` options as ``(name, relation text)`` pairs."""
     from toolkit.errors import IltlError
 
-    def _parse(t: str, label: str) -> Any:
-        try:
-            return parse(t)
-        except FormulaSyntaxError as e:
-            raise IltlError(f"{label}:{e.line}:{e.column}: {e.reason}") from None
-
-    phi = _parse(text, where)
-    mapping: dict[Any, object] = {}
-    names = {a.name for a in atoms(phi) if isinstance(a, Prop)}
+    specs = []
     for spec in aps:
         name, eq, rel = spec.partition("=")
         name = name.strip()
         if not eq or not name:
             raise IltlError(f"--ap {spec!r}: expected NAME=RELATION")
+        specs.append((name, rel))
+    return specs
+
+
+def _parse_relation(name: str, rel: str) -> Any:
+    from automata.syntax import FormulaSyntaxError, parse
+
+    try:
+        return parse(rel)
+    except FormulaSyntaxError as e:
+        raise _syntax_error(e, f"--ap {name}") from e
+
+
+def _prop_names(phi: Any) -> set[str]:
+    from automata.formula import Prop, atoms
+
+    return {a.name for a in atoms(phi) if isinstance(a, Prop)}
+
+
+def parse_formula(text: str, aps: Sequence[str] = (), where: str = "formula") -> Any:
+    """Parse a formula and apply ``--ap NAME=RELATION`` definitions; one-line errors."""
+    from automata import substitute
+    from automata.syntax import FormulaSyntaxError, parse
+    from toolkit.errors import IltlError
+
+    try:
+        phi = parse(text)
+    except FormulaSyntaxError as e:
+        raise _syntax_error(e, where) from e
+    mapping: dict[Any, object] = {}
+    names = _prop_names(phi)
+    for name, rel in _ap_specs(aps):
         if name not in names:
             known = ", ".join(sorted(names)) or "none"
             raise IltlError(f"--ap {name}: the formula has no proposition {name!r} "
                             f"(its abstract propositions: {known})")
-        mapping[name] = _parse(rel, f"--ap {name}")
+        mapping[name] = _parse_relation(name, rel)
     return substitute(phi, mapping) if mapping else phi
 
 
+def _translate_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`automata.translator.translate` that ``args`` sets
+    (``iltl render`` has none of the budget options: no budget there)."""
+    from automata.translator import DEFAULT_STATE_LIMIT
+
+    def budget(name: str) -> float | None:
+        value = getattr(args, name, None)
+        return None if value is None or value == float("inf") else value
+
+    return {
+        "state_limit": getattr(args, "state_limit", None) or DEFAULT_STATE_LIMIT,
+        "max_seconds": budget("time_limit"),
+        "max_memory_mb": budget("memory_limit"),
+        "backend": getattr(args, "bdd", None),
+    }
+
+
 def _automaton(args: argparse.Namespace, source: str) -> Any:
-    from automata.translator import DEFAULT_STATE_LIMIT, translate
+    from automata.translator import translate
 
     path = Path(source)
     if path.suffix.lower() == ".hoa" and path.exists():
@@ -458,50 +541,302 @@ def _automaton(args: argparse.Namespace, source: str) -> Any:
             raise IltlError(f"{path}: cannot read: {e.strerror}") from None
         return from_hoa(text, file=str(path))
     phi = parse_formula(source, args.ap)
-    limit = getattr(args, "state_limit", None) or DEFAULT_STATE_LIMIT
-    return translate(phi, state_limit=limit)
+    return translate(phi, **_translate_options(args))
 
 
-def _cmd_translate(args: argparse.Namespace) -> int:
+def _output_format(args: argparse.Namespace) -> str:
     from toolkit.errors import IltlError
-    from toolkit.fileio import atomic_write_bytes
 
-    auto = _automaton(args, args.formula)
-    if args.simplex:
-        if not args.model:
-            raise IltlError("--simplex needs --model MODEL (the simplex is over its states)")
-        from automata.simplex import restrict_to_simplex
-
-        auto, report = restrict_to_simplex(auto, load_model(args.model))
-        print(f"simplex: removed {report.cubes_removed} of {report.cubes_checked} letter "
-              f"cubes, {report.edges_removed} edges; {report.states_before} -> "
-              f"{report.states_after} states", file=sys.stderr)
-    fmt = args.format
+    fmt: str | None = args.format
     if fmt is None:
         suffix = args.output.suffix.lower().lstrip(".") if args.output else ""
         fmt = {"tex": "tikz", "gv": "dot", "txt": "text"}.get(suffix, suffix) or "hoa"
         if fmt not in _FORMATS:
             raise IltlError(f"{args.output}: unknown output suffix; pass --format")
+    return fmt
+
+
+def _write_output(args: argparse.Namespace, data: bytes) -> None:
+    from toolkit.fileio import atomic_write_bytes
+
+    if args.output is None:
+        sys.stdout.write(data.decode("utf-8"))
+        sys.stdout.flush()
+    else:
+        atomic_write_bytes(args.output, data)
+
+
+def _automaton_text(auto: Any, fmt: str) -> str:
+    return {
+        "hoa": auto.to_hoa,
+        "dot": auto.to_dot,
+        "tikz": auto.to_tikz,
+        "json": lambda: json.dumps(auto.to_dict(), indent=1),
+        "text": auto.to_text,
+    }[fmt]().rstrip("\n")
+
+
+def _check_backend(backend: str | None) -> None:
+    """Refuse an unusable ``--bdd`` (or ``ILTL_BDD``) once, before any translation."""
+    from automata.bdd import new_manager
+
+    new_manager(0, backend)
+
+
+def _cmd_translate(args: argparse.Namespace) -> int:
+    from toolkit.errors import IltlError
+
+    if args.files and args.formula is not None:
+        raise IltlError("give a FORMULA or -F FILE, not both")
+    if not args.files and args.formula is None:
+        raise IltlError("give a FORMULA, or -F FILE for a file of formulas (one a line)")
+    if args.simplex and not args.model:
+        raise IltlError("--simplex needs --model MODEL (the simplex is over its states)")
+    if args.stats and args.format:
+        raise IltlError("--stats writes a table, not automata: drop --format")
+    _ap_specs(args.ap)
+    if args.files or args.stats:
+        return _translate_batch(args)
+    _check_backend(args.bdd)
+    fmt = _output_format(args)
+    if fmt in ("png", "pdf") and args.output is None:
+        raise IltlError(f"--format {fmt} is binary: pass -o FILE")
+    auto = _automaton(args, args.formula)
+    if args.simplex:
+        auto = _simplex(auto, load_model(args.model), "")
     if fmt in ("svg", "png", "pdf"):
         from automata.draw import render_bytes
 
         data = render_bytes(auto, fmt)
-        if fmt != "svg" and args.output is None:
-            raise IltlError(f"--format {fmt} is binary: pass -o FILE")
     else:
-        text = {
-            "hoa": auto.to_hoa,
-            "dot": auto.to_dot,
-            "tikz": auto.to_tikz,
-            "json": lambda: json.dumps(auto.to_dict(), indent=1),
-            "text": auto.to_text,
-        }[fmt]()
-        data = (text.rstrip("\n") + "\n").encode("utf-8")
-    if args.output is None:
-        sys.stdout.write(data.decode("utf-8"))
-    else:
-        atomic_write_bytes(args.output, data)
+        data = (_automaton_text(auto, fmt) + "\n").encode("utf-8")
+    _write_output(args, data)
     return 0
+
+
+def _simplex(auto: Any, model: POMDP, where: str) -> Any:
+    from automata.simplex import restrict_to_simplex
+
+    auto, report = restrict_to_simplex(auto, model)
+    print(f"simplex: {where}removed {report.cubes_removed} of {report.cubes_checked} letter "
+          f"cubes, {report.edges_removed} edges; {report.states_before} -> "
+          f"{report.states_after} states", file=sys.stderr)
+    return auto
+
+
+# -- iltl translate -F FILE, --stats ---------------------------------------------------------------
+
+#: The columns of ``iltl translate --stats``, in order.
+STATS_COLUMNS = ("file", "line", "formula", "states", "edges", "epsilon", "accepting", "aps",
+                 "deterministic", "seconds", "status")
+
+_STDIN = "<stdin>"
+
+
+@dataclasses.dataclass
+class _Row:
+    """One formula of a batch: where it comes from, then what its translation gave."""
+
+    file: str
+    line: int
+    formula: str  #: the line, stripped
+    source: str  #: the line as it is (syntax errors point at its columns)
+    phi: Any = None  #: the formula, once parsed and with the --ap definitions applied
+    hoa: bool = False  #: the source is a .hoa file (the FORMULA argument only)
+    auto: Any = None
+    seconds: float | None = None
+    status: str = "ok"
+
+    @property
+    def where(self) -> str:
+        return f"{self.file}:{self.line}"
+
+    def fail(self, e: BaseException) -> None:
+        """Record error ``e``: its class (the syntax error's for a wrapped one) and the first
+        line of its message."""
+        from automata.syntax import FormulaSyntaxError
+
+        cause = e.__cause__
+        named = cause if isinstance(cause, FormulaSyntaxError | MemoryError) else e
+        message = (str(e).strip().splitlines() or [""])[0]
+        self.status = f"{type(named).__name__}: {message}"
+
+    def stats(self) -> dict[str, Any]:
+        a = self.auto
+        counts: dict[str, Any] = dict.fromkeys(STATS_COLUMNS[3:9])
+        if a is not None:
+            counts = {
+                "states": a.n_states,
+                "edges": sum(len(es) for es in a.edges),
+                "epsilon": sum(len(ts) for ts in a.epsilon),
+                "accepting": len(a.accepting),
+                "aps": a.n_aps,
+                "deterministic": a.is_deterministic,
+            }
+        seconds = None if self.seconds is None else round(self.seconds, 4)
+        return {"file": self.file, "line": self.line, "formula": self.formula, **counts,
+                "seconds": seconds, "status": self.status}
+
+
+def _read_source(spec: str) -> tuple[str, str]:
+    """``(name, text)`` of a ``-F`` argument: a file, or ``-`` for standard input."""
+    from toolkit.errors import IltlError
+
+    name = _STDIN if spec == "-" else spec
+    try:
+        if spec == "-":
+            stream = getattr(sys.stdin, "buffer", None)
+            raw: bytes | str = stream.read() if stream is not None else sys.stdin.read()
+        else:
+            raw = Path(spec).read_bytes()
+    except OSError as e:
+        raise IltlError(f"{name}: cannot read: {e.strerror or e}") from None
+    if isinstance(raw, str):
+        return name, raw
+    try:
+        return name, raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise IltlError(f"{name}:{line}: not UTF-8 text (byte {raw[e.start]:#04x} at offset "
+                        f"{e.start})") from None
+
+
+def _formula_rows(specs: Sequence[str]) -> list[_Row]:
+    """The formulas of the ``-F`` files: one a line, blank lines and ``#`` comments skipped."""
+    from toolkit.errors import IltlError
+
+    if list(specs).count("-") > 1:
+        raise IltlError("-F -: standard input can be read only once")
+    rows = []
+    for spec in specs:
+        name, text = _read_source(spec)
+        for number, line in enumerate(text.split("\n"), start=1):
+            line = line.rstrip("\r")
+            stripped = line.strip()
+            if stripped and not stripped.startswith("#"):
+                rows.append(_Row(name, number, stripped, line))
+    return rows
+
+
+def _parse_rows(rows: list[_Row], aps: Sequence[str], stats: bool) -> None:
+    """Parse each row's line and apply the ``--ap`` definitions whose names it has; a row that
+    does not parse fails (without ``--stats``, the command stops at the first one)."""
+    from automata import substitute
+    from automata.syntax import FormulaSyntaxError, parse
+    from toolkit.errors import IltlError
+
+    definitions = {name: _parse_relation(name, rel) for name, rel in _ap_specs(aps)}
+    used: set[str] = set()
+    seen: set[str] = set()
+    for row in rows:
+        try:
+            try:
+                phi = parse(row.source)
+            except FormulaSyntaxError as e:
+                raise _syntax_error(e, row.file, row.line) from e
+            names = _prop_names(phi)
+            seen |= names
+            mapping: dict[Any, object] = {n: f for n, f in definitions.items() if n in names}
+            used |= mapping.keys()
+            row.phi = substitute(phi, mapping) if mapping else phi
+        except IltlError as e:
+            if not stats:
+                raise
+            row.phi = None
+            row.fail(e)
+    unused = [n for n in definitions if n not in used]
+    if unused and any(row.phi is not None for row in rows):
+        known = ", ".join(sorted(seen)) or "none"
+        raise IltlError(f"--ap {unused[0]}: no formula has a proposition {unused[0]!r} "
+                        f"(their abstract propositions: {known})")
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _translate_batch(args: argparse.Namespace) -> int:
+    """``iltl translate -F FILE ...`` and ``--stats``: every formula with the same options;
+    automata (all or nothing) or one table row per formula."""
+    from automata.translator import translate
+    from toolkit.errors import IltlError
+
+    fmt = "" if args.stats else _output_format(args)
+    if fmt in ("svg", "png", "pdf"):
+        raise IltlError(f"--format {fmt} holds one picture: translate formulas one at a time "
+                        "(or use hoa, json, dot, tikz or text with -F)")
+    if args.files:
+        rows = _formula_rows(args.files)
+    else:  # a FORMULA (or a .hoa file) with --stats: a table of one row
+        path = Path(args.formula)
+        hoa = path.suffix.lower() == ".hoa" and path.exists()
+        rows = [_Row("formula", 1, args.formula.strip(), args.formula, hoa=hoa)]
+    _parse_rows([row for row in rows if not row.hoa], args.ap, bool(args.stats))
+    _check_backend(args.bdd)
+    model = load_model(args.model) if args.simplex else None
+    options = _translate_options(args)
+    todo = [row for row in rows if row.status == "ok"]  # the rows that parsed
+    if any(not row.hoa for row in todo):
+        # the translator's first call imports modules: not to be counted in the first row
+        translate("a", backend=options["backend"])
+    progress = len(todo) > 1 and _stderr_is_tty()
+    for k, row in enumerate(todo, start=1):
+        if progress:
+            short = row.formula if len(row.formula) <= 60 else row.formula[:57] + "..."
+            print(f"iltl: [{k}/{len(todo)}] {row.where}: {short}", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        try:
+            try:
+                if row.hoa:
+                    auto = _automaton(args, row.source)
+                else:
+                    auto = translate(row.phi, **options)
+                if model is not None:
+                    auto = _simplex(auto, model, f"{row.where}: " if args.files else "")
+            except MemoryError as e:
+                raise IltlError("out of memory; lower --memory-limit") from e
+        except IltlError as e:
+            if not args.stats:
+                raise IltlError(f"{row.where}: {e}") from e
+            row.fail(e)
+        else:
+            row.auto = auto
+        finally:
+            row.seconds = time.perf_counter() - t0
+    if args.stats:
+        _write_output(args, _stats_table([row.stats() for row in rows], args.stats))
+        failed = sum(row.status != "ok" for row in rows)
+        if failed:
+            print(f"iltl: error: {failed} of {len(rows)} formulas failed (see the status "
+                  "column)", file=sys.stderr)
+            return EXIT_USAGE
+        return 0
+    autos = [row.auto for row in rows]
+    if fmt == "json":
+        text = json.dumps([a.to_dict() for a in autos], indent=1)
+    else:  # HOA is a stream of automata, each ending with --END--
+        text = ("\n" if fmt == "hoa" else "\n\n").join(_automaton_text(a, fmt) for a in autos)
+    _write_output(args, (text + "\n").encode("utf-8") if text else b"")
+    return 0
+
+
+def _stats_table(rows: list[dict[str, Any]], fmt: str) -> bytes:
+    if fmt == "json":
+        body = ",\n".join(json.dumps(r, ensure_ascii=False) for r in rows)
+        return (f"[\n{body}\n]\n" if rows else "[]\n").encode("utf-8")
+    import csv
+    import io
+
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(STATS_COLUMNS)
+    for r in rows:
+        writer.writerow(["" if r[c] is None else str(r[c]).lower() if isinstance(r[c], bool)
+                         else r[c] for c in STATS_COLUMNS])
+    return out.getvalue().encode("utf-8")
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
