@@ -79,7 +79,10 @@ def new_manager(n_aps: int, backend: str | None = None) -> Any:
                             "(dd's wheels ship it; a source build needs CUDD)")
         import dd.cudd
 
-        bdd = dd.cudd.BDD()
+        # dd's defaults (a 2^18-entry cache sized for 1 GB) cost about 8 ms and 8 MB per
+        # manager; translations make one or two managers each and mostly need far less.
+        # CUDD grows the cache and the unique table as needed (this is not a hard limit).
+        bdd = dd.cudd.BDD(memory_estimate=_CUDD_MEMORY, initial_cache_size=_CUDD_CACHE)
     elif backend == "python":
         import dd.autoref
 
@@ -152,6 +155,10 @@ def support(bdd: Any, u: Any) -> set[str]:
         return set(bdd.support(u))
     return shape(bdd, u)[0]
 
+
+#: CUDD's memory target (bytes) and initial cache entries for a new manager.
+_CUDD_MEMORY = 512 * 2**20
+_CUDD_CACHE = 2**14
 
 #: Up to this many declared variables, the backend's ``support`` beats a walk in Python.
 _FEW_VARS = 256

@@ -1377,6 +1377,8 @@ class _Builder:
             under_nu[i] = flag or under_nu.get(i, False)
             n = core.nodes[i]
             k = n[0]
+            if k in ("tt", "ff", "lit"):
+                continue  # leaves: a literal's fields are a proposition and a sign, not nodes
             if k in ("and", "or"):
                 todo.extend((a, flag) for a in n[1])
             elif k in ("G", "X", "F"):

@@ -318,3 +318,34 @@ def test_recurrences_are_merged(text, states):
 def test_merged_recurrences_keep_the_language(text, merged):
     assert translate(text).n_states == translate(merged).n_states
     _agree_on_own_aps(parse(text), np.random.default_rng(0), 300)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_guessable_subformulas_are_subformulas_of_the_state(seed):
+    # A literal's fields are a proposition index and a sign: read as node numbers, they
+    # once added unrelated F-formulas to the guesses (2^n guesses for G F (p0 | ... | pn)).
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for _, sym, builder in _built_states(rng, 4):
+        for u in _states(builder):
+            mus, inside = builder._guessable(u)
+            subs = sym.closure(u)
+            assert set(mus) <= subs
+            assert all(inside[x] <= subs for x in mus)
+            checked += 1
+    assert checked > 0
+
+
+def test_or_gf_guesses_one_recurrence(monkeypatch):
+    seen: list[int] = []
+    real = tr._Builder._guessable
+
+    def spy(self, u):
+        mus, inside = real(self, u)
+        seen.append(len(mus))
+        return mus, inside
+
+    monkeypatch.setattr(tr._Builder, "_guessable", spy)
+    translate(_disj(12, "G F p{i}"), construction="master")
+    assert seen and max(seen) == 1
