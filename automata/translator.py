@@ -50,6 +50,11 @@ __all__ = ["translate", "TranslationLimitError", "TranslationBudgetError", "DEFA
 #: Default bound on explored automaton states (initial and accepting components together).
 DEFAULT_STATE_LIMIT = 20_000
 
+#: Jumps are computed per disjunct of a state up to this many disjuncts (cubes); beyond,
+#: for the whole state, where the guesses' depth-first cuts do little (64 made ``gh-r`` at
+#: n = 8 3,352 states and ``sejk-j`` at n = 16 run out of guesses; 1,024: 257 and 34).
+CUBE_LIMIT = 1024
+
 #: States that are a disjunction or conjunction of at least this many literals of their
 #: top variables get their successors part by part (:meth:`_Symbolic._chain_successors`).
 CHAIN_PARTS = 16
@@ -1305,7 +1310,7 @@ class _Builder:
             unique.setdefault((t.safety, frozenset(t.obligations)), t)
         return _undominated(sym, list(unique.values()), self._safety_implies_gf)
 
-    def _cubes(self, u: Any, limit: int = 64) -> list[Any] | None:
+    def _cubes(self, u: Any, limit: int = CUBE_LIMIT) -> list[Any] | None:
         """``u`` as a disjunction of ``T & P_T`` (None: too many), for the sets ``T`` of
         temporal atoms on the positive parts of its BDD paths: ``P_T`` is ``u`` with the atoms
         of ``T`` true and the others false, a condition on the current letter only. ``u`` is

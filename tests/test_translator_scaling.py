@@ -349,3 +349,16 @@ def test_or_gf_guesses_one_recurrence(monkeypatch):
     monkeypatch.setattr(tr._Builder, "_guessable", spy)
     translate(_disj(12, "G F p{i}"), construction="master")
     assert seen and max(seen) == 1
+
+
+@pytest.mark.parametrize("name, n, at_most", [("gh-r", 8, 1000), ("sejk-j", 16, 100)])
+def test_wide_states_get_jumps_per_disjunct(name, n, at_most):
+    # States with hundreds of disjuncts (cubes) still get their jumps disjunct by disjunct:
+    # with 64 as the limit, gh-r(8) had 3,352 states and sejk-j(16) ran out of guesses.
+    from automata.families import family
+
+    phi = parse(family(name, n))
+    a = translate(phi)
+    check_ldba(a)
+    assert a.n_states <= at_most
+    _agree_on_own_aps(phi, np.random.default_rng(1), 60)
