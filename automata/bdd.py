@@ -26,8 +26,7 @@ from typing import Any
 
 from toolkit.errors import LDBAError
 
-__all__ = ["BACKENDS", "default_backend", "new_manager", "backend_of", "top", "shape", "support",
-           "nodes"]
+__all__ = ["BACKENDS", "default_backend", "new_manager", "top", "shape", "support", "nodes"]
 
 #: The backends :func:`new_manager` knows, in order of preference.
 BACKENDS = ("cudd", "python")
@@ -96,11 +95,6 @@ def new_manager(n_aps: int, backend: str | None = None) -> Any:
     if n_aps:
         bdd.declare(*(f"a{i}" for i in range(n_aps)))
     return bdd
-
-
-def backend_of(bdd: Any) -> str:
-    """``"cudd"`` or ``"python"``: the backend of manager ``bdd``."""
-    return "cudd" if type(bdd).__module__ == "dd.cudd" else "python"
 
 
 def top(u: Any) -> tuple[int, Any, Any]:

@@ -291,9 +291,7 @@ class _Core:
             if x in self._leaves:
                 stack.pop()
                 continue
-            n = self.nodes[x]
-            kids = list(n[1]) if n[0] in ("and", "or") else (
-                list(n[1:]) if n[0] in _TEMPORAL else [])
+            kids = self.children(x)
             todo = [k for k in kids if k not in self._leaves]
             if todo:
                 stack.extend(todo)
@@ -392,6 +390,14 @@ class _Core:
             return self.implies(a[1], k) or self.implies(i, k)
         return False
 
+    def children(self, i: int) -> tuple[int, ...]:
+        """The operands of formula ``i`` (none for constants and literals, whose fields are a
+        proposition and a sign, not formulas)."""
+        n = self.nodes[i]
+        if n[0] in ("and", "or"):
+            return tuple(n[1])
+        return tuple(n[1:]) if n[0] in _TEMPORAL else ()
+
     def subformulas(self, roots: Iterable[int]) -> set[int]:
         seen: set[int] = set()
         todo = list(roots)
@@ -400,11 +406,7 @@ class _Core:
             if i in seen:
                 continue
             seen.add(i)
-            n = self.nodes[i]
-            if n[0] in ("and", "or"):
-                todo.extend(n[1])
-            elif n[0] in _TEMPORAL:
-                todo.extend(n[1:])
+            todo.extend(self.children(i))
         return seen
 
     def _rewrite(self, i: int, memo: dict[int, int], rule: _Rule) -> int:
@@ -744,8 +746,7 @@ class _Symbolic:
                         continue
                     s = (s1 | s2) if kind == "or" else (s1 & s2)
                     nxt[s] = (nxt[s] | g) if s in nxt else g
-            acc = list(nxt.items())
-            acc = [(g, s) for s, g in acc]
+            acc = [(g, s) for s, g in nxt.items()]
         return acc
 
     def _merged(self, raw: list[tuple[Any, Any]]) -> list[tuple[Any, Any]]:
@@ -814,10 +815,10 @@ class _Symbolic:
         """How many letter classes of ``af(j)`` leave true, false, and anything else."""
         r = self._resid.get(j)
         if r is None:
-            nodes = self._below_letters(self.af(j))
-            t = sum(1 for x in nodes if x == self.true)
-            f = sum(1 for x in nodes if x == self.false)
-            r = self._resid[j] = (t, f, len(nodes) - t - f)
+            below = self._below_letters(self.af(j))
+            t = sum(1 for x in below if x == self.true)
+            f = sum(1 for x in below if x == self.false)
+            r = self._resid[j] = (t, f, len(below) - t - f)
         return r
 
     def _guards(self, root: Any, group_of: dict[Any, int]) -> dict[int, Any]:
@@ -1339,7 +1340,7 @@ class _Builder:
                    memo: dict[Any, set[frozenset[str]] | None]) -> set[frozenset[str]] | None:
         """The sets of temporal atoms on the positive parts of the paths of ``f`` to true
         (None: more than ``limit``); a method, not a closure (see :meth:`_Symbolic._guards`)."""
-        sym, bdd = self.sym, self.bdd
+        sym = self.sym
         if f == sym.false:
             return set()
         if f == sym.true:
@@ -1347,8 +1348,9 @@ class _Builder:
         if f in memo:
             return memo[f]
         var = f.var
-        hi = self._cube_sets(bdd.let({var: True}, f), limit, memo)
-        lo = self._cube_sets(bdd.let({var: False}, f), limit, memo)
+        _, low, high = top(f)  # the cofactors by the top variable
+        hi = self._cube_sets(high, limit, memo)
+        lo = self._cube_sets(low, limit, memo)
         out: set[frozenset[str]] | None = None
         if hi is not None and lo is not None:
             out = {t | {var} for t in hi} if var[0] == "t" else set(hi)
@@ -1382,19 +1384,15 @@ class _Builder:
             under_nu[i] = flag or under_nu.get(i, False)
             n = core.nodes[i]
             k = n[0]
-            if k in ("tt", "ff", "lit"):
-                continue  # leaves: a literal's fields are a proposition and a sign, not nodes
-            if k in ("and", "or"):
-                todo.extend((a, flag) for a in n[1])
-            elif k in ("G", "X", "F"):
+            if k in ("G", "X", "F"):
                 todo.append((n[1], flag or k == "G"))
             elif k in ("W", "R"):
                 # The operand that must keep holding (W's left, R's right) is repeated; the
                 # other one releases the operator once and is settled like a top-level one.
                 rep, once = (n[1], n[2]) if k == "W" else (n[2], n[1])
                 todo.extend([(rep, True), (once, flag)])
-            else:  # U, M
-                todo.extend((a, flag) for a in n[1:])
+            else:  # and, or, U, M; constants and literals have no operands
+                todo.extend((a, flag) for a in core.children(i))
         mus: list[int] = []
         inside: dict[int, set[int]] = {}
         for i in sorted(under_nu):
