@@ -38,7 +38,13 @@ import sympy
 from sympy.polys.polyerrors import GeneratorsNeeded
 
 from automata.formula import Formula, Prop, Rel, atoms
-from automata.propositions import Feature, FormulaError, bind_expression
+from automata.propositions import (
+    Feature,
+    FormulaError,
+    bind_expression,
+    rebuilt_if_changed,
+    rewrite_tree,
+)
 from toolkit.errors import ModelError
 
 if TYPE_CHECKING:
@@ -66,24 +72,14 @@ def _numpy_min_max(e: Any) -> Any:
     Why not ``e.replace(sympy.Max, _VMAX)``: it first rebuilds a ``Max`` whose arguments
     changed (a ``Min`` among them) with sympy's evaluation, which compares them pairwise.
     """
-    memo: dict[Any, Any] = {}
+    def node(x: Any, args: list[Any]) -> Any:
+        if isinstance(x, sympy.Max):
+            return _VMAX(*args)
+        if isinstance(x, sympy.Min):
+            return _VMIN(*args)
+        return rebuilt_if_changed(x, args, x.func)
 
-    def walk(x: Any) -> Any:
-        if not x.args:
-            return x
-        if x not in memo:
-            args = [walk(a) for a in x.args]
-            if isinstance(x, sympy.Max):
-                memo[x] = _VMAX(*args)
-            elif isinstance(x, sympy.Min):
-                memo[x] = _VMIN(*args)
-            elif all(a is b for a, b in zip(args, x.args, strict=True)):
-                memo[x] = x
-            else:
-                memo[x] = x.func(*args)
-        return memo[x]
-
-    return walk(e)
+    return rewrite_tree(e, node)
 
 
 def _feature_values(B: np.ndarray, features: Sequence[Feature]) -> list[np.ndarray]:

@@ -30,7 +30,7 @@ import functools
 import json
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any
 
@@ -62,6 +62,8 @@ __all__ = [
     "min_max",
     "build_node",
     "replace_atoms",
+    "rewrite_tree",
+    "rebuilt_if_changed",
     "MAX_NUMBER_BITS",
 ]
 
@@ -223,12 +225,8 @@ def to_expr(x: Any) -> sympy.Expr:
     return _rebuild(e)
 
 
-def _rebuild_once(x: Any, memo: dict[Any, Any]) -> Any:
-    if not x.args or isinstance(x, BeliefSymbol | sympy.Rational):
-        return x
-    if x not in memo:
-        memo[x] = build_node(x.func, [_rebuild_once(a, memo) for a in x.args])
-    return memo[x]
+def _rebuild_once(e: Any) -> Any:
+    return rewrite_tree(e, lambda x, args: build_node(x.func, args))
 
 
 def _rebuild(e: Any) -> Any:
@@ -238,7 +236,7 @@ def _rebuild(e: Any) -> Any:
     parses to; after this canonicalisation, printing and parsing give the same expression.
     """
     for _ in range(4):
-        new = _rebuild_once(e, {})
+        new = _rebuild_once(e)
         if new == e:
             return e
         check_expression(new)
@@ -562,6 +560,33 @@ def bind_expression(exprs: Iterable[sympy.Expr], model: POMDP) -> BoundExpressio
     return BoundExpression(tup, tuple(features.values()), tuple(features))
 
 
+def rewrite_tree(e: Any, node: Callable[[Any, list[Any]], Any],
+                 atom: Callable[[Any], Any] | None = None) -> Any:
+    """``e`` rewritten bottom-up, each distinct subexpression once: an atom (no arguments)
+    becomes ``atom(x)`` (itself by default), any other node ``x`` becomes
+    ``node(x, rewritten arguments)``. The one tree walk of :func:`replace_atoms`, the
+    canonical rebuild and the labeller's numpy min/max."""
+    memo: dict[Any, Any] = {}
+
+    def walk(x: Any) -> Any:
+        if not x.args:
+            return x if atom is None else atom(x)
+        if x not in memo:
+            memo[x] = node(x, [walk(a) for a in x.args])
+        return memo[x]
+
+    return walk(e)
+
+
+def rebuilt_if_changed(x: Any, args: list[Any], func: Any = None) -> Any:
+    """``x`` itself when ``args`` are its own arguments, else ``func(*args)`` (by default
+    :func:`build_node` of ``x``'s class): a :func:`rewrite_tree` rule that keeps unchanged
+    subtrees as they are."""
+    if all(a is b for a, b in zip(args, x.args, strict=True)):
+        return x
+    return build_node(x.func, args) if func is None else func(*args)
+
+
 def replace_atoms(e: Any, mapping: dict[Any, Any]) -> Any:
     """``e.xreplace(mapping)`` for a mapping of atoms (symbols, numbers), rebuilding the
     changed nodes through :func:`build_node`.
@@ -569,17 +594,4 @@ def replace_atoms(e: Any, mapping: dict[Any, Any]) -> Any:
     Why not ``xreplace``: it rebuilds every ``Max`` it changes with sympy's pairwise
     evaluation (quadratic in the number of arguments).
     """
-    memo: dict[Any, Any] = {}
-
-    def walk(x: Any) -> Any:
-        if x in mapping:
-            return mapping[x]
-        if not x.args:
-            return x
-        if x not in memo:
-            args = [walk(a) for a in x.args]
-            same = all(a is b for a, b in zip(args, x.args, strict=True))
-            memo[x] = x if same else build_node(x.func, args)
-        return memo[x]
-
-    return walk(e)
+    return rewrite_tree(e, rebuilt_if_changed, lambda x: mapping.get(x, x))
