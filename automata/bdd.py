@@ -20,13 +20,16 @@ where it walks a BDD's nodes. The environment variable ``ILTL_BDD`` (``cudd`` or
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable
 from typing import Any
 
 from toolkit.errors import LDBAError
 
-__all__ = ["BACKENDS", "default_backend", "new_manager", "top", "shape", "support", "nodes"]
+__all__ = [
+    "BACKENDS", "default_backend", "new_manager", "top", "shape", "support", "nodes", "factors",
+]
 
 #: The backends :func:`new_manager` knows, in order of preference.
 BACKENDS = ("cudd", "python")
@@ -148,6 +151,57 @@ def support(bdd: Any, u: Any) -> set[str]:
     if len(bdd.vars) <= _FEW_VARS:
         return set(bdd.support(u))
     return shape(bdd, u)[0]
+
+
+
+def factors(bdd: Any, u: Any) -> list[Any]:
+    """``u`` as a conjunction of factors over disjoint blocks of consecutive levels, the
+    finest such (``[u]`` when there is none): the BDD of ``f1(a) & f2(b)`` with ``a`` above
+    ``b`` passes every path through one node at the top level of ``b``. Linear in the size
+    of ``u``; a factor is ``u`` with the other blocks' variables quantified away.
+
+    >>> bdd = new_manager(0, backend="python")
+    >>> bdd.declare("x", "y", "z")
+    >>> x, y, z = (bdd.var(v) for v in "xyz")
+    >>> [f == g for f, g in zip(factors(bdd, (x | y) & ~z), [x | y, ~z])]
+    [True, True]
+    >>> len(factors(bdd, (x & y) | z))
+    1
+    """
+    subs = [x for x in nodes(bdd, u) if x != bdd.true and x != bdd.false]
+    if not subs:
+        return [u]
+    levels = sorted({top(x)[0] for x in subs})
+    index = {lv: i for i, lv in enumerate(levels)}
+    k = len(levels)
+    at_level = [0] * k
+    into: dict[Any, int] = {}
+    crossing = [0] * (k + 1)  # a difference array over the cuts above levels 1 .. k-1
+    for x in subs:
+        lx, lo, hi = top(x)
+        at_level[index[lx]] += 1
+        for y in (lo, hi):
+            if y == bdd.false:
+                continue
+            end = k - 1 if y == bdd.true else index[top(y)[0]]
+            crossing[index[lx] + 1] += 1
+            crossing[end + 1] -= 1
+            if y != bdd.true:
+                into[y] = into.get(y, 0) + 1
+    heads = {index[top(x)[0]]: x for x in subs}
+    cuts, running = [0], 0
+    for j in range(1, k):
+        running += crossing[j]
+        # A cut: one node at level j, and every edge across the cut goes into it.
+        if at_level[j] == 1 and running == into.get(heads[j], 0):
+            cuts.append(j)
+    if len(cuts) == 1:
+        return [u]
+    cuts.append(k)
+    blocks = [{bdd.var_at_level(levels[i]) for i in range(a, b)}
+              for a, b in itertools.pairwise(cuts)]
+    every = set().union(*blocks)
+    return [bdd.exist(every - block, u) for block in blocks]
 
 
 #: CUDD's memory target (bytes) and initial cache entries for a new manager.

@@ -40,7 +40,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from automata.bdd import new_manager, nodes, shape, support, top
+from automata.bdd import factors, new_manager, nodes, shape, support, top
 from automata.ldba import LDBA
 from automata.reductions import Graph, ldba_of, reduce_graph
 from toolkit.errors import LDBAError, TranslationBudgetError, TranslationLimitError
@@ -1292,26 +1292,53 @@ class _Builder:
                 out.extend(self._progress(obligations, index + 1, nxt, g, depth + 1))
         return out
 
-    def _jumps(self, u: Any) -> list[_Acc]:
+    def _jumps(self, u: Any, context: Any = None) -> list[_Acc]:
         """Jump targets of state ``u``: the union of the targets of its disjuncts.
 
         ``u`` is monotone in its temporal atoms, so it is the disjunction of the positive parts
         of its BDD paths, and a word satisfies ``u`` iff it satisfies one of them: guesses for
         each disjunct separately suffice (the Master Theorem applied to the disjunct), and they
-        range over far fewer subformulas.
+        range over far fewer subformulas. A state with too many disjuncts that is a
+        conjunction of factors over disjoint atoms (``(G F p0 | F G p1) & ...``: 2^n
+        disjuncts) gets the products of its factors' targets instead. ``context``: the state
+        that ``u`` is a factor of (see :meth:`_guessable`).
         """
         sym = self.sym
         cubes = self._cubes(u)
-        if cubes is None:
-            targets = self._cube_jumps(u)
+        if cubes is not None:
+            targets = [t for c in cubes for t in self._cube_jumps(c, context)]
         else:
-            targets = [t for c in cubes for t in self._cube_jumps(c)]
+            parts = factors(self.bdd, u)
+            if len(parts) == 1:
+                return self._cube_jumps(u, context)
+            return self._factor_jumps(parts, u if context is None else context)
         unique: dict[tuple[Any, frozenset[Any]], _Acc] = {}
         for t in targets:
             unique.setdefault((t.safety, frozenset(t.obligations)), t)
         return _undominated(sym, list(unique.values()), self._safety_implies_gf)
 
-    def _cubes(self, u: Any, limit: int = CUBE_LIMIT) -> list[Any] | None:
+    def _factor_jumps(self, parts: list[Any], context: Any) -> list[_Acc]:
+        """Jump targets of ``f1 & ... & fk`` for factors over disjoint atoms: the products
+        of the factors' targets. Every target of a factor accepts only words of it, and a
+        word of the conjunction meets a target of each factor from some point on (the
+        Master Theorem's guess for the word, restricted to the factor), so from a common
+        point. Dominated products go after each factor, which keeps the products few. The
+        guesses of a factor are those of the whole state ``context`` (see :meth:`_guessable`)."""
+        sym = self.sym
+        acc = [_Acc(sym.true, (), 0, sym.true, True)]
+        for part in parts:
+            found: dict[tuple[Any, frozenset[Any]], _Acc] = {}
+            for t2 in self._jumps(part, context):
+                for t1 in acc:
+                    self._count_guess()
+                    t = self._target(sym.normalize(t1.safety & t2.safety),
+                                     set(t1.obligations) | set(t2.obligations))
+                    if t is not None:
+                        found.setdefault((t.safety, frozenset(t.obligations)), t)
+            acc = _undominated(sym, list(found.values()), self._safety_implies_gf)
+        return acc
+
+    def _cubes(self, u: Any, limit: int | None = None) -> list[Any] | None:
         """``u`` as a disjunction of ``T & P_T`` (None: too many), for the sets ``T`` of
         temporal atoms on the positive parts of its BDD paths: ``P_T`` is ``u`` with the atoms
         of ``T`` true and the others false, a condition on the current letter only. ``u`` is
@@ -1319,7 +1346,7 @@ class _Builder:
         disjunct of the positive part of its path. Letter conditions are not split further:
         ``(a | b) & G c`` is one disjunct, not two. Disjuncts implied by a smaller one go."""
         bdd, sym = self.bdd, self.sym
-        found = self._cube_sets(u, limit, {})
+        found = self._cube_sets(u, CUBE_LIMIT if limit is None else limit, {})
         if found is None:
             return None
         parts: dict[frozenset[str], Any] = {}
@@ -1353,30 +1380,38 @@ class _Builder:
         lo = self._cube_sets(low, limit, memo)
         out: set[frozenset[str]] | None = None
         if hi is not None and lo is not None:
-            out = {t | {var} for t in hi} if var[0] == "t" else set(hi)
+            if var[0] == "t":
+                # Temporal variables lie below every letter variable, so this subtree reads
+                # temporal atoms only and is monotone in them: a set that contains one of
+                # the low cofactor's sets adds no disjunct (its words satisfy that one's).
+                out = {t | {var} for t in hi if not any(s <= t for s in lo)}
+            else:
+                out = set(hi)
             out |= lo
             if len(out) > limit:
                 out = None
         memo[f] = out
         return out
 
-    def _cube_jumps(self, u: Any) -> list[_Acc]:
+    def _cube_jumps(self, u: Any, context: Any = None) -> list[_Acc]:
         sym = self.sym
-        mus, inside = self._guessable(u)
+        mus, inside = self._guessable(u, context)
         targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
         self._guess_x(u, mus, inside, 0, frozenset(), targets)
         return _undominated(sym, list(targets.values()), self._safety_implies_gf)
 
-    def _guessable(self, u: Any) -> tuple[list[int], dict[int, set[int]]]:
+    def _guessable(self, u: Any, context: Any = None) -> tuple[list[int], dict[int, set[int]]]:
         """mu-subformulas worth guessing, each with the nu-subformulas inside it.
 
         A co-safety mu-subformula outside the scope of every nu-operator is settled by the
         initial component itself (``af`` turns it to true once it holds), so it need never be
-        guessed to hold infinitely often.
+        guessed to hold infinitely often. For a factor ``u`` of a state ``context``, the
+        scopes are those of the whole state: in ``F d & G (c | X F d)``, the factor ``F d``
+        comes back forever, so it must be guessed although no nu-operator holds it.
         """
         core = self.core
         under_nu: dict[int, bool] = {}
-        todo = [(j, False) for j in self.sym.temporal_support(u)]
+        todo = [(j, False) for j in self.sym.temporal_support(u if context is None else context)]
         while todo:
             i, flag = todo.pop()
             if under_nu.get(i, False) or (i in under_nu and not flag):
@@ -1395,8 +1430,9 @@ class _Builder:
                 todo.extend((a, flag) for a in core.children(i))
         mus: list[int] = []
         inside: dict[int, set[int]] = {}
+        own = None if context is None else self.sym.closure(u)
         for i in sorted(under_nu):
-            if core.kind(i) not in _MU:
+            if core.kind(i) not in _MU or (own is not None and i not in own):
                 continue
             nus = {j for j in core.subformulas([i]) if core.kind(j) in _NU}
             if under_nu[i] or nus:
@@ -1478,9 +1514,6 @@ class _Builder:
                    for cube in cubes)
 
     def _jump_target(self, xs: frozenset[int], ys: frozenset[int], safety: Any) -> _Acc | None:
-        core, sym = self.core, self.sym
-        if safety == sym.false:
-            return None
         obligations = set()
         for x in xs:
             c = self._mu_of(x, ys)
@@ -1488,8 +1521,16 @@ class _Builder:
                 return None
             if c != TT:
                 obligations.add(c)
+        return self._target(safety, obligations)
 
-        # GF d implies GF c when d implies F c: keep only the strongest obligations.
+    def _target(self, safety: Any, obligations: set[int]) -> _Acc | None:
+        """The target ``safety ; G F c`` for every obligation ``c``, with only the strongest
+        obligations (``G F d`` implies ``G F c`` when ``d`` implies ``F c``), none that the
+        safety part implies (None: the safety part is false)."""
+        core, sym = self.core, self.sym
+        if safety == sym.false:
+            return None
+
         def stronger(d: int, c: int) -> bool:
             return core.implies(d, core.F(c))
 

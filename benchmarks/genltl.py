@@ -285,6 +285,9 @@ def _arguments() -> tuple[argparse.Namespace, list[str]]:
     ap.add_argument("--families", default=",".join(FAMILIES),
                     help="comma-separated family names (default: all of automata.families)")
     ap.add_argument("--max-n", type=int, default=32)
+    ap.add_argument("--n", metavar="LIST", default="",
+                    help="comma-separated sizes instead of 1, 2, 4, ... up to --max-n "
+                         "(e.g. 9,10,11,12)")
     ap.add_argument("--timeout", type=float, default=30.0,
                     help="seconds of wall clock per translation (default 30)")
     ap.add_argument("--memory-mb", type=int, default=4000,
@@ -302,6 +305,13 @@ def _arguments() -> tuple[argparse.Namespace, list[str]]:
     if args.max_n < 1 or args.timeout <= 0 or args.memory_mb < 0 or args.state_limit < 1:
         raise SystemExit("--max-n, --timeout and --state-limit must be positive, "
                          "--memory-mb at least 0")
+    try:
+        args.sizes = ([int(x) for x in args.n.split(",") if x.strip()] if args.n
+                      else _sizes(args.max_n))
+    except ValueError:
+        raise SystemExit(f"--n: not a comma-separated list of sizes: {args.n!r}") from None
+    if any(n < 1 for n in args.sizes):
+        raise SystemExit("--n: sizes must be positive")
     return args, names
 
 
@@ -341,7 +351,7 @@ def main() -> None:
               "state_limit": args.state_limit}
     for name in names:
         spot_dead: set[str] = set()
-        for n in _sizes(args.max_n):
+        for n in args.sizes:
             text = family(name, n)
             ours = run_one("ours", text, **limits)
             row: dict[str, Any] = {"family": name, "n": n, "formula": text, "ours": ours}

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from automata import translator as tr
-from automata.bdd import BACKENDS, new_manager, shape, support, top
+from automata.bdd import BACKENDS, factors, new_manager, shape, support, top
 from automata.ldba import check_ldba
 from automata.syntax import parse
 from automata.translator import TranslationLimitError, translate
@@ -341,8 +341,8 @@ def test_or_gf_guesses_one_recurrence(monkeypatch):
     seen: list[int] = []
     real = tr._Builder._guessable
 
-    def spy(self, u):
-        mus, inside = real(self, u)
+    def spy(self, u, context=None):
+        mus, inside = real(self, u, context)
         seen.append(len(mus))
         return mus, inside
 
@@ -362,3 +362,100 @@ def test_wide_states_get_jumps_per_disjunct(name, n, at_most):
     check_ldba(a)
     assert a.n_states <= at_most
     _agree_on_own_aps(phi, np.random.default_rng(1), 60)
+
+
+# -- conjunctive factors of wide states ----------
+
+
+def _random_function(bdd, rng: np.random.Generator, names: list[str]):
+    """A random function of ``names``: a random set of their minterms."""
+    f = bdd.false
+    for bits in itertools.product([False, True], repeat=len(names)):
+        if rng.random() < 0.4:
+            m = bdd.true
+            for v, b in zip(names, bits, strict=True):
+                m &= bdd.var(v) if b else ~bdd.var(v)
+            f |= m
+    return f
+
+
+def _brute_force_blocks(bdd, u) -> list[set[str]]:
+    """The finest blocks of consecutive levels that ``u`` factors over, by quantification:
+    a cut is valid where ``u`` is the conjunction of its projections above and below."""
+    names = sorted(support(bdd, u), key=bdd.level_of_var)
+    cuts = [0]
+    for j in range(1, len(names)):
+        above, below = set(names[:j]), set(names[j:])
+        if (bdd.exist(below, u) & bdd.exist(above, u)) == u:
+            cuts.append(j)
+    cuts.append(len(names))
+    return [set(names[a:b]) for a, b in itertools.pairwise(cuts) if a < b]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 100_000),
+       backend=st.sampled_from([b for b in BACKENDS if b == "python" or HAVE_CUDD]))
+def test_factors_are_the_finest_consecutive_blocks(seed, backend):
+    rng = np.random.default_rng(seed)
+    bdd = new_manager(0, backend=backend)
+    names = [f"x{i}" for i in range(8)]
+    bdd.declare(*names)
+    # A product of random functions over consecutive blocks, or one random function.
+    bounds = sorted(rng.choice(np.arange(1, 8), size=int(rng.integers(0, 4)), replace=False))
+    u = bdd.true
+    for a, b in itertools.pairwise([0, *bounds, 8]):
+        u &= _random_function(bdd, rng, names[a:b])
+    parts = factors(bdd, u)
+    product = bdd.true
+    for f in parts:
+        product &= f
+    assert product == u
+    if u == bdd.true or u == bdd.false:
+        assert parts == [u]
+    else:
+        assert [support(bdd, f) for f in parts] == _brute_force_blocks(bdd, u)
+
+
+def _formulas_through_factors() -> list[str]:
+    from automata.families import family
+
+    rng = np.random.default_rng(7)
+    out = [family("gh-r", 3), "(G F a | F G b) & G (c | X F d) & (F e | G f)",
+           "(F G a | G F b) & (c U d) & G (e -> F a)"]
+    out += [f"({random_formula(rng, 3)}) & ({random_formula(rng, 3)})" for _ in range(30)]
+    return out
+
+
+def test_factor_jumps_keep_the_language(monkeypatch):
+    # With one disjunct allowed per state, every wide state goes through its factors.
+    monkeypatch.setattr(tr, "CUBE_LIMIT", 1)
+    calls = []
+    real = tr._Builder._factor_jumps
+
+    def spy(self, parts, context):
+        calls.append(len(parts))
+        return real(self, parts, context)
+
+    monkeypatch.setattr(tr._Builder, "_factor_jumps", spy)
+    rng = np.random.default_rng(11)
+    for text in _formulas_through_factors():
+        try:
+            _agree_on_own_aps(parse(text), rng, 80)
+        except TranslationLimitError:
+            continue
+    assert len(calls) >= 10
+
+
+@pytest.mark.parametrize("name, n, states", [
+    ("gh-r", 11, 2000),      # 2^11 disjuncts: ran out of jump guesses
+    ("ms-phi-r", 10, 400),   # non-minimal path sets: ran out of jump guesses
+    ("ms-phi-s", 10, 800),
+])
+def test_wide_conjunctions_translate(name, n, states):
+    from automata.families import family
+
+    phi = parse(family(name, n))
+    a = translate(phi)
+    check_ldba(a)
+    assert a.n_states < states
+    _agree_on_own_aps(phi, np.random.default_rng(2), 20)
