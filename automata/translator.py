@@ -40,6 +40,10 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
 from automata.bdd import factors, new_manager, nodes, shape, support, top
 from automata.ldba import LDBA
 from automata.reductions import Graph, ldba_of, reduce_graph
@@ -65,6 +69,11 @@ SUCCESSOR_CAP_FACTOR = 64
 #: Bound on the nodes of the jump-guess searches of one state (their depth-first searches
 #: cut what cannot hold, so this binds only where guessing is really exponential).
 MAX_JUMP_GUESSES = 50_000
+
+#: Guesses spent on a new state to see whether a jump target can stand in for it
+#: (:meth:`_Builder._place`); past them the state stays in the initial component, and its
+#: jumps are searched with the full budget only if it lies on a cycle.
+PLACE_GUESSES = 5_000
 
 
 # -- budgets ----------
@@ -1026,6 +1035,10 @@ def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
     return True
 
 
+class _TrialExhausted(TranslationLimitError):
+    """A trial search for jumps (:meth:`_Builder._place`) ran out of its guesses."""
+
+
 class _Builder:
     def __init__(self, sym: _Symbolic, state_limit: int, mode: str = "master") -> None:
         self.mode = mode
@@ -1045,6 +1058,7 @@ class _Builder:
         self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
         self._guesses = 0
+        self._guess_limit = MAX_JUMP_GUESSES
         self._keys_of: dict[Any, Any] = {}
         #: whether any jump was computed (only jumps differ between the constructions)
         self.jumped = False
@@ -1097,17 +1111,27 @@ class _Builder:
         if not has_nu:
             return _Acc(self.sym.true, (), 0, u, u == self.sym.true)
         # A jump target that accepts exactly what u does can stand in for u: no waiting.
-        for j in self._jumps_of(u):
+        try:
+            jumps = self._jumps_of(u, PLACE_GUESSES)
+        except _TrialExhausted:
+            jumps = []
+        for j in jumps:
             if self._language_formula(j) == u:
                 return j
         return ("I", u)
 
-    def _jumps_of(self, u: Any) -> list[Any]:
+    def _jumps_of(self, u: Any, limit: int | None = None) -> list[Any]:
+        """The jump targets of ``u`` (memoised); past ``limit`` guesses (below the budget
+        :data:`MAX_JUMP_GUESSES`) a :class:`_TrialExhausted`, and nothing is memoised."""
         self.jumped = True
         r = self._jump_cache.get(u)
         if r is None:
             self._guesses = 0  # the guess budget is per state
-            r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
+            self._guess_limit = MAX_JUMP_GUESSES if limit is None else min(limit, MAX_JUMP_GUESSES)
+            try:
+                r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
+            finally:
+                self._guess_limit = MAX_JUMP_GUESSES
             self._jump_cache[u] = r
         return r
 
@@ -1122,6 +1146,9 @@ class _Builder:
         return sym.normalize(f)
 
     def build(self, root: int) -> int:
+        """Explore the automaton of formula ``root``; the id of the initial state (-1: the
+        formula is false). Jumps leave only the recurrent states of the initial component
+        (:meth:`_add_jumps`), so they are added once the initial component is known."""
         u0 = self.sym.normalize(self.sym.enc(root))
         if u0 == self.sym.false:
             return -1
@@ -1129,6 +1156,13 @@ class _Builder:
         if isinstance(self.keys[start], _Acc | _BP):
             self.initial_component.discard(start)
         queue = deque([start])
+        self._explore(queue)
+        self._add_jumps(queue)
+        self._explore(queue)
+        return start
+
+    def _explore(self, queue: deque[int]) -> None:
+        """Successors of the states in ``queue`` and of those found, breadth first."""
         while queue:
             q = queue.popleft()
             key = self.keys[q]
@@ -1138,28 +1172,49 @@ class _Builder:
                     else self._acc_successors(key))
                 if key.done:
                     self.accepting.add(q)
-                for guard, nkey in succ:
-                    t, new = self._id(nkey, initial=False)
-                    self.edges[q].append((guard, t))
-                    if new:
-                        queue.append(t)
+                pairs = [(guard, self._id(nkey, initial=False)) for guard, nkey in succ]
             else:
-                u = key[1]
-                for guard, v in self.sym.successors(u):
+                pairs = []
+                for guard, v in self.sym.successors(key[1]):
                     if v == self.sym.false:
                         continue
                     nkey = self._state_key(v)
-                    t, new = self._id(nkey, initial=not isinstance(nkey, _Acc | _BP))
-                    self.edges[q].append((guard, t))
-                    if new:
-                        queue.append(t)
-                for jkey in self._jumps_of(u):
-                    t, new = self._id(jkey, initial=False)
-                    if t not in self.eps[q]:
-                        self.eps[q].append(t)
-                    if new:
-                        queue.append(t)
-        return start
+                    pairs.append((guard, self._id(nkey, initial=not isinstance(nkey, _Acc | _BP))))
+            for guard, (t, new) in pairs:
+                self.edges[q].append((guard, t))
+                if new:
+                    queue.append(t)
+
+    def _add_jumps(self, queue: deque[int]) -> None:
+        """The jumps of the recurrent states of the initial component (on a cycle of it),
+        their new targets put in ``queue``. A run stays in the initial component only
+        finitely often away from its last strongly connected component, and the Master
+        Theorem's guess for a word holds from every late enough position on, so jumps from
+        transient states are never needed (the expensive guesses of ``(G F p0) U G (...)``
+        are at its transient initial state)."""
+        initial = sorted(self.initial_component)
+        if not initial:
+            return
+        index = {q: k for k, q in enumerate(initial)}
+        rows, cols = [], []
+        for q in initial:
+            for _, t in self.edges[q]:
+                if t in index:
+                    rows.append(index[q])
+                    cols.append(index[t])
+        graph = sp.csr_array((np.ones(len(rows)), (rows, cols)), shape=(len(initial),) * 2)
+        _, comp = connected_components(graph, directed=True, connection="strong")
+        sizes = np.bincount(comp, minlength=len(initial))
+        loops = {index[q] for q in initial if any(t == q for _, t in self.edges[q])}
+        for k, q in enumerate(initial):
+            if sizes[comp[k]] < 2 and k not in loops:
+                continue
+            for jkey in self._jumps_of(self.keys[q][1]):
+                t, new = self._id(jkey, initial=False)
+                if t not in self.eps[q]:
+                    self.eps[q].append(t)
+                if new:
+                    queue.append(t)
 
     def _bp_successors(self, key: _BP) -> list[tuple[Any, _BP]]:
         sym = self.sym
@@ -1242,6 +1297,8 @@ class _Builder:
         the translation stops (the guesses of a state are exponential in the worst case)."""
         self._guesses += 1
         self.sym.budget.check()
+        if self._guesses > self._guess_limit < MAX_JUMP_GUESSES:
+            raise _TrialExhausted
         if self._guesses > MAX_JUMP_GUESSES:
             raise TranslationLimitError(
                 f"the jump guesses of a state exceed {MAX_JUMP_GUESSES} (the formula nests "
@@ -1612,8 +1669,23 @@ def translate(
     it is composed). ``backend`` picks the BDD package (:mod:`automata.bdd`: ``"cudd"``
     where it imports, else ``"python"``); both give the same automaton.
 
+    Examples
+    --------
     >>> translate("G F a & G F b").n_states
     3
+
+    The paper's formula: the initial state waits, then an epsilon-jump guesses which of
+    the two relations holds forever from then on.
+
+    >>> A = translate("F G (P(S1) < 0.1) | F G (P(S2) > 0.8)")
+    >>> A
+    <LDBA: 3 states (1 initial-component), 2 epsilon-edges, 2 accepting, 2 APs, limit-deterministic>
+    >>> A.good_for_mdps
+    True
+    >>> A.aps
+    (parse('P(S1) < 0.1'), parse('P(S2) > 0.8'))
+    >>> A.epsilon[A.initial], sorted(A.accepting)
+    ((1, 2), [1, 2])
     """
     from automata.formula import Formula
 

@@ -459,3 +459,64 @@ def test_wide_conjunctions_translate(name, n, states):
     check_ldba(a)
     assert a.n_states < states
     _agree_on_own_aps(phi, np.random.default_rng(2), 20)
+
+
+# -- jumps from recurrent states only ----------
+
+
+def _on_a_cycle(builder, q: int) -> bool:
+    """Brute force: ``q`` reaches itself through initial-component edges."""
+    inside = builder.initial_component
+    seen, todo = set(), [t for _, t in builder.edges[q] if t in inside]
+    while todo:
+        t = todo.pop()
+        if t == q:
+            return True
+        if t not in seen:
+            seen.add(t)
+            todo.extend(x for _, x in builder.edges[t] if x in inside)
+    return False
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_jumps_leave_only_recurrent_states(seed):
+    # A run spends only finitely many steps in transient states, and the Master Theorem's
+    # guess for a word holds from every late enough position: their jumps are never needed.
+    rng = np.random.default_rng(seed)
+    jumping = 0
+    for _, _, builder in _built_states(rng, 30):
+        for q in builder.initial_component:
+            if builder.eps[q]:
+                assert _on_a_cycle(builder, q)
+                jumping += 1
+    assert jumping > 0
+
+
+def test_transient_states_need_no_guesses():
+    # The initial state of (G F p0) U G (...) is transient; its guesses were most of the work.
+    from automata.families import family
+
+    a = translate(family("sejk-f", 3))
+    check_ldba(a)
+    assert a.n_states <= 29
+    _agree_on_own_aps(parse(family("sejk-f", 3)), np.random.default_rng(4), 200)
+
+
+def test_a_state_whose_trial_runs_out_still_jumps(monkeypatch):
+    # With one guess for the trial in _place, every state stays in the initial component,
+    # and the recurrent ones get their jumps with the full budget afterwards.
+    monkeypatch.setattr(tr, "PLACE_GUESSES", 1)
+    trials = []
+    real = tr._Builder._place
+
+    def spy(self, u):
+        key = real(self, u)
+        trials.append(key)
+        return key
+
+    monkeypatch.setattr(tr._Builder, "_place", spy)
+    rng = np.random.default_rng(5)
+    for text in ["G F a & F G b", "G (a -> F b) & F G c", "(G F a | F G b) & G F c",
+                 "F G a | G F (b & X c)", *[str(random_formula(rng, 3)) for _ in range(12)]]:
+        _agree_on_own_aps(parse(text), rng, 120)
+    assert any(isinstance(k, tuple) and k[0] == "I" for k in trials)
