@@ -12,7 +12,7 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,13 +37,33 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "model",
         metavar="MODEL",
-        help="a .pomdp file, or a built-in domain: tiger, gridworld, gridworld-exits, tag, "
+        help="a .pomdp file, a PRISM model (.prism, .pm, .nm) or a Storm .drn file (read "
+        "through stormpy), or a built-in domain: tiger, gridworld, gridworld-exits, tag, "
         "rocksample (rocksample:N,K for other sizes)",
     )
     p.add_argument(
         "--renormalize",
         action="store_true",
         help="divide rows of T, O and start by their sums (for files with rounded numbers)",
+    )
+    _const_arg(p)
+    p.add_argument(
+        "--reward", metavar="NAME", default=None,
+        help="PRISM and DRN models: the reward structure to read (default: the only one, "
+        "if there is one; --reward '' is PRISM's unnamed one)",
+    )
+    p.add_argument(
+        "--discount", type=float, default=None, metavar="GAMMA",
+        help="the model's discount, in (0, 1] (default: the file's; 0.95 for PRISM and DRN "
+        "models, which have none)",
+    )
+
+
+def _const_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--const", action="append", default=[], metavar="NAME=VALUE",
+        help="PRISM models: the value of an undefined constant, e.g. --const N=3; repeatable, "
+        "or comma-separated as in Storm's --constants: --const N=3,p=0.5",
     )
 
 
@@ -176,6 +196,7 @@ def _translate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", type=Path, help="write here instead of standard output")
     _ap_args(p)
     p.add_argument("--model", help="a model (file or built-in domain) for --simplex")
+    _const_arg(p)
     p.add_argument("--simplex", action="store_true",
                    help="drop letters no belief of --model can produce (linear relations: LP)")
     p.add_argument("--state-limit", type=_positive(int, "integer"), default=None, metavar="N",
@@ -238,6 +259,17 @@ def _exact_arguments(g: argparse._ArgumentGroup) -> None:
                    help="skip the maximum over all policies on the explored belief MDP")
     g.add_argument("--graph", type=Path, default=None,
                    help="export the explored graph (.dot, .graphml, .svg, .png or .pdf)")
+    g.add_argument("--storm-chain", type=Path, default=None, metavar="FILE.drn",
+                   help="export the Markov chain the policy induces on the explored graph as "
+                   "Storm DRN (frontier rejecting; FILE.upper.drn: frontier accepting), for "
+                   "storm --explicit-drn FILE.drn --prop 'P=? [G F \"acc\"]'")
+    g.add_argument("--storm-chain-kind", choices=["belief", "state"], default="belief",
+                   help="one DRN state per belief node, or per (model state, belief node) "
+                   "with the model's own probabilities (default belief)")
+    g.add_argument("--fsc-json", type=Path, default=None,
+                   help="write the finite-state controller being verified as JSON")
+    g.add_argument("--fsc-layout", choices=["iltl", "storm"], default="iltl",
+                   help="the JSON layout of --fsc-json (default iltl)")
 
 
 def _montecarlo_arguments(g: argparse._ArgumentGroup) -> None:
@@ -343,8 +375,58 @@ def main(argv: Sequence[str] | None = None) -> int:
 # -- commands ------------------------------------------------------------------------------------
 
 
-def load_model(spec: str, renormalize: bool = False) -> POMDP:
-    """A model from a file path, or from a built-in domain name (``rocksample:7,8``)."""
+def load_model(spec: str, renormalize: bool = False,
+               constants: Sequence[str] | Mapping[str, str] = (), reward: str | None = None,
+               discount: float | None = None) -> POMDP:
+    """A model from a file path, or from a built-in domain name (``rocksample:7,8``).
+
+    ``.prism``, ``.pm`` and ``.nm`` files are PRISM models and ``.drn`` files Storm's DRN
+    format, read through stormpy (:mod:`toolkit.prism`); other files are ``.pomdp`` files.
+    ``constants`` are ``--const NAME=VALUE`` options or a mapping of names to values (PRISM
+    only), ``reward`` names a reward structure (PRISM and DRN), ``discount`` replaces the
+    model's discount.
+    """
+    return load_model_details(spec, renormalize, constants, reward, discount)[0]
+
+
+def load_model_details(spec: str, renormalize: bool = False,
+                       constants: Sequence[str] | Mapping[str, str] = (),
+                       reward: str | None = None, discount: float | None = None,
+                       ) -> tuple[POMDP, dict[str, Any]]:
+    """:func:`load_model`, with what ``iltl info`` adds for PRISM and DRN models (Storm's
+    counts, the reward structure read, notes; empty for other models)."""
+    from toolkit.errors import IltlError
+
+    if discount is not None and not 0 < discount <= 1:
+        raise IltlError(f"--discount must lie in (0, 1], got {discount}")
+    path = Path(spec)
+    from toolkit.prism import DRN_SUFFIXES, PRISM_SUFFIXES, is_storm_file
+
+    storm = is_storm_file(path)
+    if constants and path.suffix.lower() not in PRISM_SUFFIXES:
+        raise IltlError(f"--const is for PRISM models ({', '.join(PRISM_SUFFIXES)}), not "
+                        f"{spec}")
+    if reward is not None and not storm:
+        raise IltlError(f"--reward is for PRISM and DRN models, not {spec}")
+    if storm:
+        from toolkit.prism import DEFAULT_DISCOUNT, load_drn, load_prism, parse_constants
+
+        gamma = DEFAULT_DISCOUNT if discount is None else discount
+        if path.suffix.lower() in DRN_SUFFIXES:
+            read = load_drn(path, reward, discount=gamma, renormalize=renormalize)
+        else:
+            defined = (dict(constants) if isinstance(constants, Mapping)
+                       else parse_constants(constants))
+            read = load_prism(path, defined, reward, discount=gamma, renormalize=renormalize)
+        return read.pomdp, read.summary()
+    model = _load_plain(spec, renormalize)
+    if discount is not None:
+        model = dataclasses.replace(model, discount=discount)
+    return model, {}
+
+
+def _load_plain(spec: str, renormalize: bool) -> POMDP:
+    """A ``.pomdp`` file or a built-in domain."""
     from toolkit.errors import IltlError
 
     path = Path(spec)
@@ -382,10 +464,18 @@ def _summary(model: POMDP) -> dict[str, Any]:
     }
 
 
+def _model_from_args(args: argparse.Namespace) -> POMDP:
+    """The model of a command's MODEL argument and its options (``--renormalize``,
+    ``--const``, ``--reward``, ``--discount``)."""
+    return load_model(args.model, args.renormalize, args.const, args.reward, args.discount)
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    model = load_model(args.model, args.renormalize)
-    info: dict[str, Any] = {**_summary(model), "load_seconds": round(time.perf_counter() - t0, 4)}
+    model, details = load_model_details(args.model, args.renormalize, args.const, args.reward,
+                                        args.discount)
+    info: dict[str, Any] = {**_summary(model), **details,
+                            "load_seconds": round(time.perf_counter() - t0, 4)}
     if args.json:
         print(json.dumps(info))
         return 0
@@ -393,6 +483,15 @@ def _cmd_info(args: argparse.Namespace) -> int:
     for k, v in info.items():
         if k == "regions":
             v = "; ".join(f"{r}: {' '.join(m)}" for r, m in v.items()) or "none"
+        elif k == "storm":
+            v = (f"{v['type']}, {v['states']} states, {v['choices']} choices, "
+                 f"{v['observations']} observations")
+        elif k == "constants":
+            v = ", ".join(f"{c}={x}" for c, x in v.items()) or "none"
+        elif k in ("reward_model", "reward_models") or (k == "notes" and not v):
+            continue
+        elif k == "notes":
+            v = "; ".join(v)
         print(f"{k.replace('_', ' '):<{width}}  {v}")
     return 0
 
@@ -405,7 +504,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.steps < 0 or args.runs < 1:
         raise IltlError("--steps must be >= 0 and --runs >= 1")
-    model = load_model(args.model, args.renormalize)
+    model = _model_from_args(args)
     rng = np.random.default_rng(args.seed)
     if args.action is None:
 
@@ -603,7 +702,7 @@ def _cmd_translate(args: argparse.Namespace) -> int:
         raise IltlError(f"--format {fmt} is binary: pass -o FILE")
     auto = _automaton(args, args.formula)
     if args.simplex:
-        auto = _simplex(auto, load_model(args.model), "")
+        auto = _simplex(auto, load_model(args.model, constants=args.const), "")
     if fmt in ("svg", "png", "pdf"):
         from automata.draw import render_bytes
 
@@ -776,7 +875,7 @@ def _translate_batch(args: argparse.Namespace) -> int:
         rows = [_Row("formula", 1, args.formula.strip(), args.formula, hoa=hoa)]
     _parse_rows([row for row in rows if not row.hoa], args.ap, bool(args.stats))
     _check_backend(args.bdd)
-    model = load_model(args.model) if args.simplex else None
+    model = load_model(args.model, constants=args.const) if args.simplex else None
     options = _translate_options(args)
     todo = [row for row in rows if row.status == "ok"]  # the rows that parsed
     if any(not row.hoa for row in todo):
@@ -966,22 +1065,24 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         raise IltlError(f"--max-seconds must be positive, got {args.max_seconds}")
     if not 0 <= args.tolerance < 1:
         raise IltlError(f"--tolerance must be in [0, 1), got {args.tolerance}")
-    model = load_model(args.model, args.renormalize)
+    if args.graph is not None:
+        _check_graph_suffix(args.graph)
+    if args.storm_chain is not None and args.method == "montecarlo":
+        raise IltlError("--storm-chain exports the exact analysis' graph: use --method exact "
+                        "or both")
+    model = _model_from_args(args)
     prod = _product(args, model)
     policy = load_policy(args.policy, prod)
+    _write_fsc(args, policy, prod)
     progress = not args.quiet and sys.stderr.isatty()
     results = []
     if args.method in ("exact", "both"):
         from verification.exact import verify_exact
 
-        if args.graph is not None:
-            _check_graph_suffix(args.graph)
         res = verify_exact(prod, policy, epsilon=args.epsilon, tolerance=args.tolerance,
                            max_nodes=args.max_nodes, max_depth=args.max_depth,
                            max_seconds=args.max_seconds, compare_max=not args.no_max,
-                           order=args.order, progress=progress,
-                           on_graph=None if args.graph is None
-                           else lambda g: _export_graph(g, args.graph))
+                           order=args.order, progress=progress, on_graph=_on_graph(args))
         results.append(res)
     if args.method in ("montecarlo", "both"):
         from verification.montecarlo import verify_montecarlo
@@ -999,6 +1100,39 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     for res in results:
         print(res.to_json() if args.json else str(res))
     return 0
+
+
+def _on_graph(args: argparse.Namespace) -> Any:
+    """What ``iltl verify`` does with the explored graph: ``--graph`` and ``--storm-chain``."""
+    if args.graph is None and args.storm_chain is None:
+        return None
+
+    def on_graph(g: Any) -> None:
+        if args.graph is not None:
+            _export_graph(g, args.graph)
+        if args.storm_chain is not None:
+            from verification.export import write_chains
+
+            for p in write_chains(g, args.storm_chain, kind=args.storm_chain_kind,
+                                  description=str(args.policy)):
+                print(f"wrote {p}", file=sys.stderr)
+
+    return on_graph
+
+
+def _write_fsc(args: argparse.Namespace, policy: Any, prod: Any) -> None:
+    """``--fsc-json``: the controller being verified, when it is a finite-state controller."""
+    from toolkit.errors import IltlError
+    from toolkit.policy import FiniteStateController
+
+    if args.fsc_json is None:
+        return
+    if not isinstance(policy, FiniteStateController):
+        raise IltlError(f"--fsc-json: {args.policy} is not a finite-state controller")
+    from verification.export import write_fsc_json
+
+    path = write_fsc_json(policy, prod.model, args.fsc_json, layout=args.fsc_layout)
+    print(f"wrote {path}", file=sys.stderr)
 
 
 _GRAPH_SUFFIXES = (".dot", ".gv", ".graphml", ".svg", ".png", ".pdf")
@@ -1044,7 +1178,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                         "every round within --budget")
     if args.verify_runs < 0 or args.verify_runs == 1:
         raise IltlError(f"--verify-runs must be 0 or at least 2, got {args.verify_runs}")
-    model = load_model(args.model, args.renormalize)
+    model = _model_from_args(args)
     prod = _product(args, model)
     if args.sarsop is not None:
         from toolkit.learned import is_trivial
@@ -1129,7 +1263,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.steps < 0:
         raise IltlError(f"--steps must be >= 0, got {args.steps}")
-    model = load_model(args.model, args.renormalize)
+    model = _model_from_args(args)
     formula = args.formula
     if formula is None:
         formula = _saved_formula(args.policy)
