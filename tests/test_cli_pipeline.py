@@ -123,3 +123,39 @@ def test_verify_exports_the_explored_graph_once(tmp_path, capsys, monkeypatch):
     assert main(["verify", "tiger", "--policy", "action:listen", "--formula", "true",
                  "--graph", str(bad)]) == 2
     assert "--graph" in capsys.readouterr().err and not bad.exists()
+
+
+@pytest.mark.parametrize("kind", ["belief", "state"])
+def test_verify_exports_a_chain_that_storm_checks(tmp_path, capsys, kind):
+    # The user's independent check: Storm on the exported chain gives iltl's value.
+    pytest.importorskip("stormpy")
+    from verification.storm import storm_check_drn
+
+    fsc = {"kind": "finite-state-controller", "initial": 0, "nodes": [
+        {"action": "listen", "next": {"tiger-left": 0, "tiger-right": 0}}]}
+    pol = tmp_path / "fsc.json"
+    pol.write_text(json.dumps(fsc))
+    drn, out = tmp_path / "chain.drn", tmp_path / "fsc-out.json"
+    assert main(["verify", "tiger", "--policy", str(pol), "--formula", LISTEN_F, "--method",
+                 "exact", "--json", "--storm-chain", str(drn), "--storm-chain-kind", kind,
+                 "--fsc-json", str(out)]) == 0
+    (exact,) = _json_lines(capsys.readouterr().out)
+    checked = storm_check_drn(drn)
+    assert abs(float(checked.value) - exact["lower"]) < 1e-9
+    assert abs(checked.value - LISTEN_F_VALUE) < 1e-9
+    assert json.loads(out.read_text())  # the controller, written back
+    assert main(["verify", "tiger", "--policy", str(out), "--formula", LISTEN_F, "--method",
+                 "exact", "--json"]) == 0
+    (again,) = _json_lines(capsys.readouterr().out)
+    assert again["lower"] == exact["lower"]
+
+
+def test_storm_chain_and_fsc_json_errors(tmp_path, capsys):
+    assert main(["verify", "tiger", "--policy", "action:listen", "--formula", "true",
+                 "--method", "montecarlo", "--runs", "10", "--storm-chain",
+                 str(tmp_path / "c.drn")]) == 2
+    assert "--storm-chain" in capsys.readouterr().err
+    assert main(["verify", "tiger", "--policy", "action:listen", "--formula", "true",
+                 "--fsc-json", str(tmp_path / "f.json")]) == 2
+    assert "not a finite-state controller" in capsys.readouterr().err
+    assert not (tmp_path / "c.drn").exists() and not (tmp_path / "f.json").exists()

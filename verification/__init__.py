@@ -6,7 +6,9 @@
   POMDP, with confidence intervals and a sequential test;
 - ``verification.mdp``: bottom SCCs, maximal end components, reachability and Büchi values of
   finite chains and MDPs; ``verification.graph``: DOT, GraphML and pictures of explored
-  graphs; ``verification.storm``: export to Storm's DRN format and Storm as an oracle.
+  graphs; ``verification.storm``: export to Storm's DRN format and Storm as an oracle;
+  ``verification.export``: the Markov chains a policy induces (DRN, for Storm) and
+  finite-state controllers as JSON.
 
 All return or use :class:`~verification.result.VerificationResult`. Names are imported lazily.
 """
@@ -27,6 +29,12 @@ _EXPORTS = {
     "FiniteMDP": "verification.mdp",
     "max_buchi": "verification.mdp",
     "chain_buchi_probability": "verification.mdp",
+    "induced_chain": "verification.export",
+    "state_chain": "verification.export",
+    "write_chains": "verification.export",
+    "fsc_to_json": "verification.export",
+    "write_fsc_json": "verification.export",
+    "storm_check_drn": "verification.storm",
 }
 
 __all__ = sorted(_EXPORTS)
