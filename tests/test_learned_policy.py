@@ -190,3 +190,36 @@ def test_unconstrained_sarsop_export_import(tmp_path: Path) -> None:
         constrained.to_alpha_policy()
     with pytest.raises(PolicyError):
         LearnedPolicy.from_alpha_policy(alpha, constrained.product)
+
+
+def test_object_arrays_are_refused_without_unpickling(
+        tmp_path: Path, learned: tuple[Product, LearnedPolicy]) -> None:
+    # np.load(allow_pickle=True) on this file would run the pickle; it must never be read so.
+    P, pol = learned
+    js, npz = pol.save(tmp_path / "pol.json")
+    with np.load(npz) as z:
+        arrays = {k: z[k] for k in z.files}
+
+    class Boom:
+        def __reduce__(self) -> tuple[Any, ...]:
+            return (Path.touch, (tmp_path / "pwned",))
+
+    arrays["alphas"] = np.array([Boom()], dtype=object)
+    np.savez(npz, **arrays)  # np.savez pickles object arrays
+    with pytest.raises(PolicyError, match="cannot read the policy's arrays") as e:
+        load_policy(js, P)
+    assert "\n" not in str(e.value) and "pickle" in str(e.value).lower()
+    assert not (tmp_path / "pwned").exists()
+
+
+@pytest.mark.parametrize("name", ["../elsewhere.npz", "/etc/passwd", "a/b.npz", "", 7])
+def test_the_arrays_field_names_a_file_beside_the_policy(
+        tmp_path: Path, learned: tuple[Product, LearnedPolicy], name: Any) -> None:
+    P, pol = learned
+    js, _ = pol.save(tmp_path / "pol.json")
+    meta = json.loads(js.read_text())
+    meta["arrays"] = name
+    js.write_text(json.dumps(meta))
+    with pytest.raises(PolicyError, match="arrays") as e:
+        load_policy(js, P)
+    assert "\n" not in str(e.value)

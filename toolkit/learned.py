@@ -996,7 +996,12 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         raise PolicyError(f"load_policy needs a Product or a POMDP, got "
                           f"{type(product_or_model).__name__}")
     _check_meta(meta, prod, str(p))
-    npz = p.with_name(str(meta.get("arrays", p.with_suffix(".npz").name)))
+    name = meta.get("arrays", p.with_suffix(".npz").name)
+    # A file beside the policy only: a path in a policy file must not reach elsewhere.
+    if not isinstance(name, str) or not name or Path(name).name != name or name in (".", ".."):
+        raise PolicyError(f"{p}: field 'arrays' must name a file beside the policy, got "
+                          f"{name!r}")
+    npz = p.with_name(name)
     try:
         with np.load(npz, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
