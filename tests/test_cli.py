@@ -264,3 +264,21 @@ def test_verify_tolerance_help_says_relative():
     res = _run("verify", "--help")
     assert res.returncode == 0
     assert "relative tolerance on the same support" in " ".join(res.stdout.split())
+
+
+def test_a_closed_pipe_is_no_traceback():
+    # iltl simulate ... | head -1: the reader leaves before iltl has written everything
+    # (2.6 MB, more than a pipe holds).
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "toolkit.cli", "simulate", "tiger",
+                             "--steps", "40000", "--seed", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.readline().split()[:2] == [b"t", b"action"]
+    proc.stdout.close()  # the reader goes away
+    err = proc.stderr.read()
+    proc.wait(timeout=300)
+    assert b"Traceback" not in err, err.decode()[-2000:]
+    assert proc.returncode == 141
