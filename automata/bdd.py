@@ -11,6 +11,8 @@ translator only uses what the two have in common, through :func:`top` and :func:
 where it walks a BDD's nodes. The environment variable ``ILTL_BDD`` (``cudd`` or
 ``python``) overrides the default, e.g. to compare the two.
 
+Examples
+--------
 >>> bdd = new_manager(2, backend="python")
 >>> u = bdd.var("a0") & ~bdd.var("a1")
 >>> level, low, high = top(u)
@@ -160,6 +162,8 @@ def factors(bdd: Any, u: Any) -> list[Any]:
     ``b`` passes every path through one node at the top level of ``b``. Linear in the size
     of ``u``; a factor is ``u`` with the other blocks' variables quantified away.
 
+    Examples
+    --------
     >>> bdd = new_manager(0, backend="python")
     >>> bdd.declare("x", "y", "z")
     >>> x, y, z = (bdd.var(v) for v in "xyz")

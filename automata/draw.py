@@ -430,8 +430,11 @@ def render_source(dot: str, format: str = "svg", *, timeout: float = 10.0,
     (:mod:`verification.graph`) and ``iltl render FILE.gv`` all use it. Failures raise
     ``error`` with one line that names ``what`` was being drawn.
 
-    >>> render_source("digraph { a -> b }")[:4] in (b"<?xm", b"<svg")  # doctest: +SKIP
-    True
+    Examples
+    --------
+    >>> svg = render_source("digraph { a -> b }")
+    >>> svg.lstrip().startswith((b"<?xml", b"<svg")), b"</svg>" in svg
+    (True, True)
     """
     fmt = FORMATS.get(str(format).lower())
     if fmt not in ("svg", "png", "pdf"):

@@ -315,6 +315,18 @@ def labeler(
     Each relation's belief symbols are resolved against the model's state names and named
     regions; unknown names raise :class:`toolkit.errors.ModelError` naming them, abstract
     propositions and constants raise :class:`automata.propositions.FormulaError`.
+
+    Examples
+    --------
+    >>> from automata import parse
+    >>> from toolkit.domains import tiger
+    >>> lab = labeler(parse("G (P(tiger-left) > 0.9) | F (P(tiger-right) < 0.2)"), tiger())
+    >>> B = np.array([[0.95, 0.05], [0.5, 0.5]])
+    >>> lab.labels(B)   # one row per belief, one column per atomic proposition
+    array([[ True,  True],
+           [False, False]])
+    >>> lab.codes(B).tolist()   # the same as letters: bit i is proposition i
+    [3, 0]
     """
     props = atoms(formula) if isinstance(formula, Formula) else tuple(formula)
     rels: list[Rel] = []

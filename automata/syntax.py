@@ -680,6 +680,19 @@ def parse(
 
     Raises :class:`FormulaSyntaxError` (a :class:`toolkit.errors.ParseError`) for text that
     does not parse or exceeds the limits; the message shows the caret.
+
+    Examples
+    --------
+    >>> phi = parse("G (P(hazard) < 0.1) & F (P(goal) > 0.8)")
+    >>> phi
+    parse('G (P(hazard) < 0.1) & F (P(goal) > 0.8)')
+    >>> type(phi).__name__, to_text(phi)
+    ('And', 'G (P(hazard) < 0.1) & F (P(goal) > 0.8)')
+    >>> try:
+    ...     parse("F (P(goal) > ")
+    ... except FormulaSyntaxError as e:
+    ...     print(e.line, e.column, str(e).splitlines()[0])
+    1 14 1:14: unexpected end of formula; expected a formula or an expression
     """
     v = _run(text, max_length, max_depth, max_expr_depth)
     assert v.f is not None

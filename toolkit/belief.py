@@ -474,6 +474,22 @@ def update(
     ``b`` may be a batch ``(N, S)``; ``observation`` is then one observation for all, or an
     array of ``N`` observation indices. Raises :class:`ZeroProbabilityObservation` if the
     observation has probability zero for any belief (:func:`update_rows` reports it).
+
+    Examples
+    --------
+    >>> from toolkit.domains import tiger
+    >>> m = tiger()
+    >>> b = update(m, m.p0, "listen", "tiger-left")
+    >>> b
+    array([0.85, 0.15])
+    >>> np.round(update(m, b, "listen", "tiger-left"), 4)
+    array([0.9698, 0.0302])
+
+    A batch of beliefs, one observation index each:
+
+    >>> update(m, np.tile(m.p0, (2, 1)), "listen", np.array([0, 1]))
+    array([[0.85, 0.15],
+           [0.15, 0.85]])
     """
     a = model.action_index(action)
     b = _beliefs(model, b)

@@ -5,6 +5,8 @@ command prints such an error as one line and exits with status 2. The modules th
 error also export it under its old name (``automata.ldba.LDBAError``,
 ``verification.exact.VerificationError``, ...), so ``except`` clauses may name either.
 
+Examples
+--------
 >>> from automata import parse
 >>> try:
 ...     parse("F (P(goal) > ")

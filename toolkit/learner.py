@@ -991,6 +991,8 @@ class LearnerSession:
     of ``max_seconds``. The options are those of :func:`learn`; ``max_seconds`` there sizes
     ``max_nodes`` (give the whole budget of the rounds).
 
+    Examples
+    --------
     >>> import numpy as np
     >>> from automata.translator import translate
     >>> from toolkit.domains import exact_landmark_gridworld

@@ -122,6 +122,28 @@ class POMDP:
         ``renormalize=True`` divides each row of T, Z and p0 by its sum (for files written with
         rounded probabilities); rows that sum to 0 are still an error. ``storage`` picks dense
         or sparse T; ``"auto"`` goes sparse for large or sparse models (see ``DENSE_LIMIT``).
+
+        Examples
+        --------
+        The Tiger problem: listening is right 85% of the time, opening a door resets.
+
+        >>> m = POMDP.create(
+        ...     ["tiger-left", "tiger-right"], ["listen", "open-left"], ["hear-left", "hear-right"],
+        ...     T=[np.eye(2), np.full((2, 2), 0.5)],
+        ...     Z=[[[0.85, 0.15], [0.15, 0.85]], [[0.5, 0.5], [0.5, 0.5]]],
+        ...     R=[[-1, -1], [-100, 10]], discount=0.95, regions={"danger": ["tiger-left"]})
+        >>> m
+        POMDP(2 states, 2 actions, 2 observations, discount=0.95, dense T)
+        >>> m.p0, m.region("danger"), m.action_index("open-left")
+        (array([0.5, 0.5]), (0,), 1)
+
+        Rows that are not distributions are refused with one line:
+
+        >>> POMDP.create(2, 1, 1, T=[[[0.5, 0.4], [0, 1]]], Z=[[1], [1]], R=[0, 1],
+        ...              discount=0.9)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+            ...
+        toolkit.errors.ModelError: T[0, 0, :]: transition probabilities sum to 0.9, not 1 ...
         """
         states = _names(states)
         actions = _names(actions)

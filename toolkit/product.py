@@ -228,6 +228,16 @@ def product(model: POMDP, ldba: LDBA, *, margin: float = 0.0) -> Product:
 
     The LDBA's atomic propositions are bound to ``model`` (unknown state or region names raise
     :class:`~toolkit.errors.ModelError` naming them). ``margin`` is passed to the labeler.
+
+    Examples
+    --------
+    >>> from automata import translate
+    >>> from toolkit.domains import tiger
+    >>> P = product(tiger(), translate("F G (P(tiger-left) > 0.9)"))
+    >>> P.ldba
+    <LDBA: 2 states (1 initial-component), 1 epsilon-edges, 1 accepting, 1 APs, limit-deterministic>
+    >>> [P.action_name(a) for a in range(P.n_actions)]   # the model's, then the epsilon-jump
+    ['listen', 'open-left', 'open-right', 'eps1']
     """
     from automata.labels import labeler
 

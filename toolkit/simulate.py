@@ -561,6 +561,25 @@ def simulate(
     product or a bare model (then no LDBA, and ``policy`` is a function of the belief);
     ``policy`` may also be a :class:`ClosedLoop` already built. ``recorder`` (a
     :class:`HistoryRecorder`) sees every row. ``rng`` is the only source of randomness.
+
+    Examples
+    --------
+    A thousand runs of ten steps of Tiger, always listening (a function of the belief):
+
+    >>> from toolkit.domains import tiger
+    >>> m = tiger()
+    >>> sim = simulate(m, lambda b: "listen", np.random.default_rng(0), runs=1000, horizon=10)
+    >>> sim.returns.shape, sim.horizon
+    ((1000,), 10)
+    >>> bool(np.allclose(sim.returns, -(1 - 0.95**10) / (1 - 0.95)))  # -1 a step, discounted
+    True
+
+    With a recorder, the rows of each run (see :func:`rollout` for one run):
+
+    >>> rec = HistoryRecorder()
+    >>> _ = simulate(m, lambda b: "listen", np.random.default_rng(0), horizon=3, recorder=rec)
+    >>> [m.actions[a] for a in rec.trajectory(0).actions]
+    ['listen', 'listen', 'listen']
     """
     check_rng(rng)
     n = check_int("runs", runs, 1)

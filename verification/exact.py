@@ -1259,6 +1259,26 @@ def verify_exact(
     if given, is called with the policy's explored graph (to export it without exploring
     twice). ``order`` is the exploration order of both explorations (:func:`explore`), and
     goes into ``parameters["order"]``.
+
+    Examples
+    --------
+    A 3 x 3 grid whose cells are landmarks (beliefs are point masses), the hazard in the
+    middle and an absorbing goal in the corner; a policy that goes east, then north:
+
+    >>> import numpy as np
+    >>> from automata import translate
+    >>> from toolkit.domains import exact_landmark_gridworld
+    >>> from toolkit.product import product
+    >>> m = exact_landmark_gridworld(3, 3, hazard=((1, 1),), goal=((2, 2),), absorbing=((2, 2),))
+    >>> P = product(m, translate("G (P(hazard) < 0.5) & F (P(goal) > 0.5)"))
+    >>> east, north = m.action_index("east"), m.action_index("north")
+    >>> def edge(b):
+    ...     return east if int(np.argmax(b)) % 3 < 2 else north
+    >>> r = verify_exact(P, edge)
+    >>> round(r.lower, 6), round(r.upper, 6), r.nodes   # complete: the bounds meet
+    (0.885462, 0.885462, 11)
+    >>> [round(x, 6) for x in r.details["max_over_policies"]]   # the best any policy can do
+    [0.930477, 0.930477]
     """
     t0 = time.perf_counter()
     _check_budgets(tolerance, max_nodes, max_depth, max_seconds)

@@ -714,6 +714,25 @@ def verify_montecarlo(
     ``submit``: a :class:`concurrent.futures.Executor` or a Dask ``distributed.Client``)
     overrides it. ``progress``: True for a bar on stderr, False for none, a callable
     ``progress(done, total)``, or None (a bar on a terminal, for runs longer than a second).
+
+    Examples
+    --------
+    The grid of :func:`verification.exact.verify_exact`'s example, whose exact satisfaction
+    probability for this policy is 0.885462: the 99% interval contains it.
+
+    >>> from automata import translate
+    >>> from toolkit.domains import exact_landmark_gridworld
+    >>> from toolkit.product import product
+    >>> m = exact_landmark_gridworld(3, 3, hazard=((1, 1),), goal=((2, 2),), absorbing=((2, 2),))
+    >>> P = product(m, translate("G (P(hazard) < 0.5) & F (P(goal) > 0.5)"))
+    >>> east, north = m.action_index("east"), m.action_index("north")
+    >>> def edge(b):
+    ...     return east if int(np.argmax(b)) % 3 < 2 else north
+    >>> r = verify_montecarlo(P, edge, rng=np.random.default_rng(0), runs=500, horizon=30)
+    >>> r.runs, r.confidence, r.lower <= 0.885462 <= r.upper
+    (500, 0.99, True)
+    >>> r.details["judged_by_horizon"]   # every run reached a sink or an absorbing belief
+    0
     """
     start = time.perf_counter()
     method = interval

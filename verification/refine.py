@@ -19,6 +19,8 @@ The returned policy is the one with the best verified lower bound over the round
 figures are the verifier's: ``lower``/``upper`` sound, the learner's ``graph_satisfaction`` an
 estimate named as one.
 
+Examples
+--------
 >>> import numpy as np
 >>> from automata.translator import translate
 >>> from toolkit.domains import exact_landmark_gridworld
