@@ -1035,6 +1035,29 @@ def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
     return True
 
 
+@dataclass(frozen=True)
+class _Links:
+    """:meth:`_Builder._canonical_links`: the mu-formulas (``needs_x``) and ``G``-formulas
+    (``needs_y``) that a mu-formula in X brings with it, and the mu-formulas a formula in Y
+    implies (``implied_by``)."""
+
+    needs_x: dict[int, frozenset[int]]
+    needs_y: dict[int, frozenset[int]]
+    implied_by: Callable[[int], frozenset[int]]
+
+
+def _reach(x: int, edges: dict[int, set[int]]) -> frozenset[int]:
+    """The nodes reachable from ``x`` along ``edges`` (``x`` itself only through a cycle)."""
+    seen: set[int] = set()
+    todo = list(edges.get(x, ()))
+    while todo:
+        y = todo.pop()
+        if y not in seen:
+            seen.add(y)
+            todo.extend(edges.get(y, ()))
+    return frozenset(seen)
+
+
 class _TrialExhausted(TranslationLimitError):
     """A trial search for jumps (:meth:`_Builder._place`) ran out of its guesses."""
 
@@ -1059,6 +1082,7 @@ class _Builder:
         self._inside: dict[int, frozenset[int]] = {}
         self._guesses = 0
         self._guess_limit = MAX_JUMP_GUESSES
+        self._links = _Links({}, {}, lambda y: frozenset())
         self._keys_of: dict[Any, Any] = {}
         #: whether any jump was computed (only jumps differ between the constructions)
         self.jumped = False
@@ -1454,8 +1478,40 @@ class _Builder:
         sym = self.sym
         mus, inside = self._guessable(u, context)
         targets: dict[tuple[Any, frozenset[Any]], _Acc] = {}
+        self._links = self._canonical_links(mus)
         self._guess_x(u, mus, inside, 0, frozenset(), targets)
         return _undominated(sym, list(targets.values()), self._safety_implies_gf)
+
+    def _canonical_links(self, mus: list[int]) -> _Links:
+        """What the canonical guess of every word (X: the mu-subformulas that hold infinitely
+        often, Y: the nu-subformulas that hold almost always) has, so other guesses are never
+        needed: an operand that holds infinitely often with ``x`` (``a`` of ``F a``, ``b``
+        of ``a U b``, both of ``a M b``) is in X when it is a guessable mu-formula, and in Y
+        when it is a ``G`` (a ``G`` true infinitely often is true from then on); a formula in
+        Y puts every guessable mu-formula it implies in X. Closed transitively over X, so
+        ``(G F p0) U G ((G F p1) U G (...))`` needs every ``U`` in X: the guesses are over
+        the ``F p_i`` alone."""
+        core = self.core
+        guessable = set(mus)
+        needs_x: dict[int, set[int]] = {}
+        needs_y: dict[int, set[int]] = {}
+        implied: dict[int, frozenset[int]] = {}
+
+        def implied_by(y: int) -> frozenset[int]:
+            if y not in implied:
+                implied[y] = frozenset(x for x in mus if x != y and core.implies(y, x))
+            return implied[y]
+
+        for x in mus:
+            n = core.nodes[x]
+            often = (n[1],) if n[0] == "F" else (n[2],) if n[0] == "U" else (n[1], n[2])
+            needs_x[x] = {a for a in often if a in guessable}
+            needs_y[x] = {a for a in often if core.kind(a) == "G"}
+            for g in needs_y[x]:
+                needs_x[x] |= implied_by(g)
+        closed = {x: _reach(x, needs_x) for x in mus}
+        return _Links(closed, {x: frozenset().union(*(needs_y[z] for z in closed[x] | {x}))
+                               for x in mus}, implied_by)
 
     def _guessable(self, u: Any, context: Any = None) -> tuple[list[int], dict[int, set[int]]]:
         """mu-subformulas worth guessing, each with the nu-subformulas inside it.
@@ -1511,8 +1567,12 @@ class _Builder:
         if base == sym.false:
             return
         if k < len(mus):
-            self._guess_x(u, mus, inside, k + 1, xs | {mus[k]}, targets)
-            self._guess_x(u, mus, inside, k + 1, xs, targets)
+            x, links = mus[k], self._links
+            out = frozenset(mus[:k]) - xs  # decided against
+            if not links.needs_x[x] & out:
+                self._guess_x(u, mus, inside, k + 1, xs | {x}, targets)
+            if not any(x in links.needs_x[z] for z in xs):
+                self._guess_x(u, mus, inside, k + 1, xs, targets)
             return
         if not _closure_ok(core, xs, frozenset()):
             return
@@ -1541,11 +1601,13 @@ class _Builder:
             if t is not None:
                 targets.setdefault((t.safety, frozenset(t.obligations)), t)
             return
-        self._guess_y(u, xs, cand, k + 1, ys, safety, memo_nu, targets)
-        y = cand[k]
-        stronger = safety & sym.enc(core.G(core.nu(y, xs, memo_nu)))
-        if stronger != sym.false:
-            self._guess_y(u, xs, cand, k + 1, ys | {y}, stronger, memo_nu, targets)
+        y, links = cand[k], self._links
+        if not any(y in links.needs_y[x] for x in xs):
+            self._guess_y(u, xs, cand, k + 1, ys, safety, memo_nu, targets)
+        if not links.implied_by(y) - xs:
+            stronger = safety & sym.enc(core.G(core.nu(y, xs, memo_nu)))
+            if stronger != sym.false:
+                self._guess_y(u, xs, cand, k + 1, ys | {y}, stronger, memo_nu, targets)
 
     def _mu_of(self, x: int, ys: frozenset[int]) -> int:
         """``x[Y]_mu``, memoised on the part of ``ys`` inside ``x`` (all it depends on)."""

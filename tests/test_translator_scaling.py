@@ -520,3 +520,65 @@ def test_a_state_whose_trial_runs_out_still_jumps(monkeypatch):
                  "F G a | G F (b & X c)", *[str(random_formula(rng, 3)) for _ in range(12)]]:
         _agree_on_own_aps(parse(text), rng, 120)
     assert any(isinstance(k, tuple) and k[0] == "I" for k in trials)
+
+
+# -- what canonical guesses have ----------
+
+
+def _holds(core, i: int, aps, word: list[set]) -> bool:
+    """Core formula ``i`` on the lasso ``word^omega`` (the evaluator, by text)."""
+    from automata.semantics import evaluate
+
+    text = tr._core_text(core, i, [str(a) for a in aps])
+    return evaluate(parse(text), [], word)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_canonical_guesses_have_the_links(seed):
+    # The X of a word (its mu-formulas true infinitely often) and its Y (nu-formulas true
+    # almost always) obey every link the searches rely on, on random formulas and words.
+    from automata.formula import atoms
+
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for phi, sym, builder in _built_states(rng, 25):
+        core, aps = sym.core, list(atoms(phi))
+        for key in builder.keys:
+            if not (isinstance(key, tuple) and key[0] == "I"):
+                continue
+            mus, _ = builder._guessable(key[1])
+            links = builder._canonical_links(mus)
+            nus = [j for j in sym.closure(key[1]) if core.kind(j) in tr._NU]
+            for _ in range(6):
+                loop = [{a for a in aps if rng.random() < 0.5}
+                        for _ in range(int(rng.integers(1, 5)))]
+                shifts = [loop[p:] + loop[:p] for p in range(len(loop))]
+                xc = {x for x in mus if any(_holds(core, x, aps, w) for w in shifts)}
+                yc = {y for y in nus if all(_holds(core, y, aps, w) for w in shifts)}
+                for x in xc:
+                    assert links.needs_x[x] <= xc and links.needs_y[x] <= yc
+                for y in yc:
+                    assert links.implied_by(y) <= xc
+                checked += len(xc) + len(yc)
+    assert checked > 50
+
+
+def test_nested_until_chains_guess_only_their_recurrences():
+    # With every U of the chain in X, sejk-f's guesses range over the F p_i alone: 22,314
+    # search nodes at n = 4 in all (81,686 before), and an automaton of 37 states.
+    from automata.families import family
+
+    seen: list[int] = []
+    real = tr._Builder._count_guess
+
+    def count(self):
+        seen.append(1)
+        return real(self)
+
+    phi = parse(family("sejk-f", 4))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tr._Builder, "_count_guess", count)
+        a = translate(phi, construction="master")
+    check_ldba(a)
+    assert a.n_states <= 37 and len(seen) < 40_000
+    _agree_on_own_aps(phi, np.random.default_rng(6), 150)
