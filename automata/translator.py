@@ -68,7 +68,7 @@ SUCCESSOR_CAP_FACTOR = 64
 
 #: Bound on the nodes of the jump-guess searches of one state (their depth-first searches
 #: cut what cannot hold, so this binds only where guessing is really exponential).
-MAX_JUMP_GUESSES = 50_000
+MAX_JUMP_GUESSES = 200_000
 
 #: Guesses spent on a new state to see whether a jump target can stand in for it
 #: (:meth:`_Builder._place`); past them the state stays in the initial component, and its
