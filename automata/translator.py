@@ -70,6 +70,11 @@ SUCCESSOR_CAP_FACTOR = 64
 #: cut what cannot hold, so this binds only where guessing is really exponential).
 MAX_JUMP_GUESSES = 200_000
 
+#: The same bound for the second construction of ``construction="auto"``, which only matters
+#: where it can win: a guess search that the first construction got through cheaply must not
+#: make the second one grind (gh-r(11): 3 s, then 40 s in the breakpoint construction).
+SECOND_GUESSES = 50_000
+
 #: Guesses spent on a new state to see whether a jump target can stand in for it
 #: (:meth:`_Builder._place`); past them the state stays in the initial component, and its
 #: jumps are searched with the full budget only if it lies on a cycle.
@@ -1081,6 +1086,8 @@ class _Builder:
         self._step_ids: dict[_BP, int] = {}
         self._inside: dict[int, frozenset[int]] = {}
         self._guesses = 0
+        #: the guesses of one state's searches (:data:`MAX_JUMP_GUESSES` by default)
+        self.max_guesses = MAX_JUMP_GUESSES
         self._guess_limit = MAX_JUMP_GUESSES
         self._links = _Links({}, {}, lambda y: frozenset())
         self._keys_of: dict[Any, Any] = {}
@@ -1146,16 +1153,17 @@ class _Builder:
 
     def _jumps_of(self, u: Any, limit: int | None = None) -> list[Any]:
         """The jump targets of ``u`` (memoised); past ``limit`` guesses (below the budget
-        :data:`MAX_JUMP_GUESSES`) a :class:`_TrialExhausted`, and nothing is memoised."""
+        :attr:`max_guesses`) a :class:`_TrialExhausted`, and nothing is memoised."""
         self.jumped = True
         r = self._jump_cache.get(u)
         if r is None:
             self._guesses = 0  # the guess budget is per state
-            self._guess_limit = MAX_JUMP_GUESSES if limit is None else min(limit, MAX_JUMP_GUESSES)
+            top = self.max_guesses
+            self._guess_limit = top if limit is None else min(limit, top)
             try:
                 r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
             finally:
-                self._guess_limit = MAX_JUMP_GUESSES
+                self._guess_limit = self.max_guesses
             self._jump_cache[u] = r
         return r
 
@@ -1317,15 +1325,15 @@ class _Builder:
         return [(gs, main, memo) for _, gs, main, memo in out if main != sym.false]
 
     def _count_guess(self) -> None:
-        """One more node of a jump-guess search; past :data:`MAX_JUMP_GUESSES` for one state
-        the translation stops (the guesses of a state are exponential in the worst case)."""
+        """One more node of a jump-guess search; past :attr:`max_guesses` for one state the
+        translation stops (the guesses of a state are exponential in the worst case)."""
         self._guesses += 1
         self.sym.budget.check()
-        if self._guesses > self._guess_limit < MAX_JUMP_GUESSES:
+        if self._guesses > self._guess_limit < self.max_guesses:
             raise _TrialExhausted
-        if self._guesses > MAX_JUMP_GUESSES:
+        if self._guesses > self.max_guesses:
             raise TranslationLimitError(
-                f"the jump guesses of a state exceed {MAX_JUMP_GUESSES} (the formula nests "
+                f"the jump guesses of a state exceed {self.max_guesses} (the formula nests "
                 "too many F/U/M/G/R/W subformulas that must be guessed together); simplify "
                 "the formula"
             )
@@ -1772,8 +1780,10 @@ def translate(
     for mode in ("master", "breakpoint"):
         # The second construction only matters if it can win: bound its exploration.
         limit = state_limit if best is None else min(state_limit, 4 * best[0] + 64)
+        guesses = MAX_JUMP_GUESSES if best is None else min(MAX_JUMP_GUESSES, SECOND_GUESSES)
         try:
-            n, finish, jumped = _translate_one(phi, limit, reduce, mode, budget, backend)
+            n, finish, jumped = _translate_one(phi, limit, reduce, mode, budget, backend,
+                                               guesses)
         except TranslationBudgetError:
             raise  # a budget is for the whole translation: no silent fallback on the clock
         except TranslationLimitError as e:
@@ -1794,7 +1804,7 @@ def translate(
 
 def _translate_one(
     phi: Any, state_limit: int, reduce: bool, construction: str,
-    budget: _Budget = _NO_BUDGET, backend: str | None = None,
+    budget: _Budget = _NO_BUDGET, backend: str | None = None, max_guesses: int | None = None,
 ) -> tuple[int, Callable[[], LDBA], bool]:
     """One construction: the number of states, a function that finishes the automaton
     (describing its states, which only the automaton kept needs), and whether any jump was
@@ -1817,6 +1827,8 @@ def _translate_one(
         # operation that builds 2^n nodes cannot be interrupted).
         sym.successor_cap = SUCCESSOR_CAP_FACTOR * state_limit
         builder = _Builder(sym, state_limit, construction)
+        if max_guesses is not None:
+            builder.max_guesses = builder._guess_limit = max_guesses
         start = builder.build(root)
     finally:
         sys.setrecursionlimit(old_limit)

@@ -219,11 +219,11 @@ def test_budget_errors_are_not_a_silent_fallback(monkeypatch):
     calls = []
     real = tr._translate_one
 
-    def second_runs_out(phi, limit, reduce, mode, budget, backend):
+    def second_runs_out(phi, limit, reduce, mode, budget, backend, guesses):
         calls.append(mode)
         if mode == "breakpoint":
             raise TranslationBudgetError("the translation ran past its time limit of 1 s")
-        return real(phi, limit, reduce, mode, budget, backend)
+        return real(phi, limit, reduce, mode, budget, backend, guesses)
 
     monkeypatch.setattr(tr, "_translate_one", second_runs_out)
     with pytest.raises(TranslationBudgetError):
@@ -582,3 +582,23 @@ def test_nested_until_chains_guess_only_their_recurrences():
     check_ldba(a)
     assert a.n_states <= 37 and len(seen) < 40_000
     _agree_on_own_aps(phi, np.random.default_rng(6), 150)
+
+
+def test_the_second_construction_has_the_smaller_guess_budget(monkeypatch):
+    # gh-r(11): the master construction gets through in seconds; with the full budget, the
+    # breakpoint construction then ground through 200,000 guesses for nothing.
+    seen = []
+    real = tr._translate_one
+
+    def spy(phi, limit, reduce, mode, budget, backend, guesses=None):
+        seen.append((mode, guesses))
+        return real(phi, limit, reduce, mode, budget, backend, guesses)
+
+    monkeypatch.setattr(tr, "_translate_one", spy)
+    translate("G F a & F G b & G (c -> F d)")
+    assert seen == [("master", tr.MAX_JUMP_GUESSES), ("breakpoint", tr.SECOND_GUESSES)]
+    monkeypatch.setattr(tr, "SECOND_GUESSES", 3)
+    a = translate("(G F a | F G b) & (G F b | F G c)")  # the second one runs out: the first
+    check_ldba(a)
+    assert a.n_states == translate("(G F a | F G b) & (G F b | F G c)",
+                                   construction="master").n_states
