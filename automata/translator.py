@@ -1775,6 +1775,12 @@ def translate(
     budget = _Budget(max_seconds, max_memory_mb)
     if construction != "auto":
         return _translate_one(phi, state_limit, reduce, construction, budget, backend)[1]()
+    return _smaller_construction(phi, state_limit, reduce, budget, backend)
+
+
+def _smaller_construction(phi: Any, state_limit: int, reduce: bool, budget: _Budget,
+                          backend: str | None) -> LDBA:
+    """``construction="auto"``: both constructions, the smaller automaton."""
     best: tuple[int, Callable[[], LDBA]] | None = None
     error: TranslationLimitError | None = None
     for mode in ("master", "breakpoint"):
