@@ -516,3 +516,28 @@ def test_learned_policy_within_storms_bounds_on_maze():
     assert res.lower <= res.upper
     assert res.upper <= hi + 1e-9, "a verified bound above Storm's sound upper bound"
     assert res.lower >= lo - 0.02
+
+
+def _maze_drn() -> str:
+    from stormpy.examples import files
+
+    return Path(files.drn_pomdp_maze).read_text()
+
+
+@pytest.mark.parametrize("mutate, needle", [
+    (lambda t: t.replace("state 1 {1}", "state 1 {-1}", 1), "observation class {-1}"),
+    (lambda t: t.replace("state 1 {1}", "state 1 {1e400}", 1), "observation class {1e400}"),
+    (lambda t: t.replace("action east", "action e\udcffst", 1), "not UTF-8"),
+    (lambda t: t.replace("state 0 {6} init", "state 0 {6} i north nit", 1), "cannot map"),
+    (lambda t: t.replace("state 2 {", "state 99 {", 1), ""),
+])
+def test_malformed_drn_files_are_one_line(tmp_path, mutate, needle):
+    # Found by benchmarks/fuzz_readers.py: Storm's parser built gigabytes for {-1}, and
+    # non-UTF-8 names or a doubled label escaped as UnicodeDecodeError or RuntimeError.
+    from toolkit.errors import IltlError
+
+    f = tmp_path / "m.drn"
+    f.write_bytes(mutate(_maze_drn()).encode("utf-8", "surrogateescape"))
+    with pytest.raises(IltlError) as e:
+        read_drn(f)
+    assert "\n" not in str(e.value) and str(f) in str(e.value) and needle in str(e.value)

@@ -43,6 +43,10 @@ _INT = re.compile(r"\d+")
 _PREAMBLE = ("discount", "values", "states", "actions", "observations", "start")
 _ENTRY = ("T", "O", "R")
 
+#: The largest count ``states:``, ``actions:`` and ``observations:`` may give (a count makes
+#: that many names and per-action arrays: a mistyped huge one must not exhaust the memory).
+_MAX_COUNT = {"states": 2**21, "actions": 2**16, "observations": 2**20}
+
 #: A block write of zeros larger than this many cells is kept as a "clear" event in the sparse
 #: path instead of being expanded cell by cell.
 _MAX_EXPANSION = 50_000_000
@@ -231,9 +235,12 @@ class _Parser:
         first = self.peek()
         if first is not None and _INT.fullmatch(first) and self.at_section(1):
             self.pos += 1
-            count = int(first)
+            count = int(first) if len(first) <= 12 else _MAX_COUNT[kind] + 1
             if count < 1:
                 raise self.error(f"the number of {kind} must be at least 1", self.pos - 1)
+            if count > _MAX_COUNT[kind]:
+                raise self.error(f"the number of {kind} must be at most {_MAX_COUNT[kind]}",
+                                 self.pos - 1)
             return tuple(str(i) for i in range(count))
         names: list[str] = []
         while not self.at_section():
@@ -315,7 +322,7 @@ class _Parser:
         i = ids.get(t)
         if i is not None:
             return i
-        if _INT.fullmatch(t) and int(t) < len(names):
+        if _INT.fullmatch(t) and len(t) < 19 and int(t) < len(names):
             return int(t)
         shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
         raise self.error(f"expected a {kind} name or index (one of {shown})", self.pos - 1)
@@ -610,7 +617,7 @@ class _RawModel:
 
 
 def _member(token: str, n_s: int) -> int:
-    if _INT.fullmatch(token) and int(token) < n_s:
+    if _INT.fullmatch(token) and len(token) < 19 and int(token) < n_s:
         return int(token)
     raise ModelError(f"#@region names unknown state {token!r}")
 

@@ -640,13 +640,9 @@ def _automaton(args: argparse.Namespace, source: str) -> Any:
     path = Path(source)
     if path.suffix.lower() == ".hoa" and path.exists():
         from automata.hoa import from_hoa
+        from toolkit.fileio import read_utf8
 
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            from toolkit.errors import IltlError
-
-            raise IltlError(f"{path}: cannot read: {e.strerror}") from None
+        text = read_utf8(path, "HOA")
         return from_hoa(text, file=str(path))
     phi = parse_formula(source, args.ap)
     return translate(phi, **_translate_options(args))

@@ -37,6 +37,8 @@ import dataclasses
 import hashlib
 import json
 import math
+import zipfile
+import zlib
 from collections.abc import Hashable
 from functools import cached_property
 from pathlib import Path
@@ -948,6 +950,8 @@ def _check_meta(meta: dict[str, Any], product: Product, where: str = "") -> None
     pre = f"{where}: " if where else ""
     for section, fingerprint, keys, mismatch in _CHECKED:
         want, have = meta.get(section, {}), fingerprint(product)
+        if not isinstance(want, dict):
+            raise PolicyError(f"{pre}field {section!r} must be an object, got {_short(want)}")
         for key in keys:
             if want.get(key) != have[key]:
                 raise PolicyError(f"{pre}the policy was learned for " + mismatch.format(
@@ -1005,24 +1009,53 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
     try:
         with np.load(npz, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise PolicyError(f"{npz}: cannot read the policy's arrays: {e}") from e
+    except (OSError, ValueError, EOFError, NotImplementedError, zipfile.BadZipFile,
+            zlib.error) as e:
+        # a damaged npz: not a zip, a bad member, truncated or corrupt compressed data, or
+        # flags zipfile does not support (encryption, compression method, version)
+        reason = " ".join(str(e).split()) or type(e).__name__
+        raise PolicyError(f"{npz}: cannot read the policy's arrays: {reason}") from None
     need = ("alphas", "alpha_q", "alpha_action", "alpha_label", "node_beliefs", "node_q",
             "node_qr", "node_qp", "node_attractor")
     missing = [k for k in need if k not in arrays]
     if missing:
         raise PolicyError(f"{npz}: missing arrays {', '.join(missing)}")
-    return LearnedPolicy(
-        prod, arrays["alphas"], arrays["alpha_q"], arrays["alpha_action"], arrays["alpha_label"],
-        arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"], arrays["node_qp"],
-        arrays["node_attractor"], qp=str(meta["qp"]), tau=float(meta["tau"]),
-        patience=int(meta["patience"]), unconstrained=bool(meta["unconstrained"]),
-        tie=float(meta.get("tie", 0.0)),
-        loss_budget=float(meta["loss_budget"]) if "loss_budget" in meta else None,
-        merge_decimals=int(meta.get("merge_decimals", KEY_DECIMALS)),
-        lookahead=bool(meta.get("lookahead", False)),
-        info=dict(meta.get("info", {})),
+    for k in need:
+        if arrays[k].dtype.kind not in "biuf":
+            raise PolicyError(f"{npz}: array {k} has dtype {arrays[k].dtype}, not numbers")
+    S = prod.model.n_states
+    for k in ("alphas", "node_beliefs"):
+        if arrays[k].ndim != 2 or arrays[k].shape[1] != S:
+            raise PolicyError(f"{npz}: array {k} has shape {arrays[k].shape}, expected (n, {S})")
+
+    def setting(key: str, convert: Any, default: Any = _REQUIRED) -> Any:
+        if key not in meta:
+            if default is _REQUIRED:
+                raise PolicyError(f"{p}: missing field {key!r}")
+            return default
+        try:
+            return convert(meta[key])
+        except (TypeError, ValueError, OverflowError):
+            raise PolicyError(f"{p}: field {key!r} has a bad value {_short(meta[key])}") from None
+
+    settings = dict(
+        qp=setting("qp", str), tau=setting("tau", float), patience=setting("patience", int),
+        unconstrained=setting("unconstrained", bool), tie=setting("tie", float, 0.0),
+        loss_budget=setting("loss_budget", float, None),
+        merge_decimals=setting("merge_decimals", int, KEY_DECIMALS),
+        lookahead=setting("lookahead", bool, False), info=setting("info", dict, {}),
     )
+    try:
+        return LearnedPolicy(
+            prod, arrays["alphas"], arrays["alpha_q"], arrays["alpha_action"],
+            arrays["alpha_label"], arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"],
+            arrays["node_qp"], arrays["node_attractor"], **settings,
+        )
+    except PolicyError as e:
+        raise PolicyError(f"{npz}: {e}") from None
+
+
+_REQUIRED = object()
 
 
 __all__ = [

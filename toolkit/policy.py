@@ -43,6 +43,7 @@ a function ``rule(b, q) -> EpsilonMove | None``
 from __future__ import annotations
 
 import dataclasses
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Hashable, Sequence
 from pathlib import Path
@@ -355,7 +356,10 @@ def read_sarsop_policy(path: str | Path, model: POMDP | None = None) -> AlphaVec
     actions: list[int] = []
     for i, vec in enumerate(av.findall("Vector")):
         try:
-            actions.append(int(vec.get("action", "")))
+            action = int(vec.get("action", ""))
+            if not -2**31 <= action < 2**31:
+                raise ValueError(f"action {_short_number(action)} out of range")
+            actions.append(action)
             alphas.append([float(x) for x in (vec.text or "").split()])
         except ValueError as e:
             raise ParseError(f"vector {i}: bad action or number ({e})", file=str(p),
@@ -368,7 +372,8 @@ def read_sarsop_policy(path: str | Path, model: POMDP | None = None) -> AlphaVec
             raise ParseError(f"vector {i} has {len(a)} entries, the first has {n}",
                              file=str(p), line=_vector_line(text, i), column=1)
     declared = av.get("vectorLength")
-    if declared is not None and declared.strip().isdigit() and int(declared) != n:
+    if declared is not None and re.fullmatch(r"[0-9]{1,18}", declared.strip()) \
+            and int(declared) != n:
         raise ParseError(f"vectorLength says {declared} but vectors have {n}", file=str(p),
                          line=1, column=1)
     pol = AlphaVectorPolicy(np.array(alphas), np.array(actions))
@@ -378,6 +383,11 @@ def read_sarsop_policy(path: str | Path, model: POMDP | None = None) -> AlphaVec
         except PolicyError as e:
             raise PolicyError(f"{p}: {e}") from None
     return pol
+
+
+def _short_number(n: int) -> str:
+    s = str(n)
+    return s if len(s) <= 20 else f"{s[:10]}...({len(s)} digits)"
 
 
 def _vector_line(text: str, index: int) -> int:

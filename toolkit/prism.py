@@ -292,6 +292,7 @@ def load_drn(
     """:func:`read_drn`, returning the :class:`StormModel` around the POMDP."""
     stormpy = _stormpy(path)
     file = _readable(path)
+    _check_drn_text(file)
     parameters = _drn_parameters(file)
     if parameters:
         raise ModelError(f"{file}: a parametric model (parameters {', '.join(parameters)}); "
@@ -303,8 +304,39 @@ def load_drn(
                                                                           options=options))
     if failure is not None:
         raise _storm_failure(failure, log, file, parsing=True) from None
-    return from_storm(built, file=file, reward=reward, discount=discount,
-                      renormalize=renormalize, storage=storage, notes=_warnings(log))
+    try:
+        with _storm_output():  # Storm logs its refusals (an invalid label) as it maps
+            return from_storm(built, file=file, reward=reward, discount=discount,
+                              renormalize=renormalize, storage=storage, notes=_warnings(log))
+    except (IndexError, RuntimeError, ValueError, UnicodeDecodeError) as e:
+        # Storm's DRN parser accepts some malformed files (a choice index past the matrix,
+        # an "init" label it then refuses to look up): what it built cannot be mapped.
+        reason = " ".join(str(e).split()) or type(e).__name__
+        raise ModelError(f"{file}: Storm built a model from this DRN file that iltl cannot "
+                         f"map ({reason})") from None
+
+
+#: An observation class in a DRN state line: a small non-negative integer (Storm allocates
+#: memory by the largest one).
+_DRN_STATE = re.compile(r"state\s+\S+\s*(\{([^}]*)\})?")
+_MAX_OBSERVATION = 2**20
+
+
+def _check_drn_text(file: str) -> None:
+    """What Storm's DRN parser does not check: UTF-8 text (labels become Python strings)
+    and observation classes that are small non-negative integers (``{-1}`` or ``{1e400}``
+    made Storm allocate gigabytes and fail)."""
+    from toolkit.fileio import read_utf8
+
+    for k, line in enumerate(read_utf8(file, "DRN").splitlines(), start=1):
+        m = _DRN_STATE.match(line)
+        if m is None or m.group(2) is None:
+            continue
+        value = m.group(2).strip()
+        if not (value.isascii() and value.isdigit() and int(value) < _MAX_OBSERVATION):
+            raise ParseError(f"observation class {{{value}}}: expected an integer in 0.."
+                             f"{_MAX_OBSERVATION - 1}", file=file, line=k,
+                             column=m.start(2) + 1)
 
 
 def _stormpy(path: str | os.PathLike[str]) -> Any:
