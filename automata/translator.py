@@ -40,12 +40,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-
 from automata.bdd import factors, new_manager, nodes, shape, support, top
-from automata.ldba import LDBA
+from automata.ldba import LDBA, _is_cyclic, reachable, strongly_connected_components
 from automata.reductions import Graph, ldba_of, reduce_graph
 from toolkit.errors import LDBAError, TranslationBudgetError, TranslationLimitError
 
@@ -1042,25 +1038,13 @@ def _closure_ok(core: _Core, xs: frozenset[int], ys: frozenset[int]) -> bool:
 
 @dataclass(frozen=True)
 class _Links:
-    """:meth:`_Builder._canonical_links`: the mu-formulas (``needs_x``) and ``G``-formulas
-    (``needs_y``) that a mu-formula in X brings with it, and the mu-formulas a formula in Y
-    implies (``implied_by``)."""
+    """:meth:`_Builder._canonical_links`: the mu-formulas (``needs_x``, the formula itself
+    included) and ``G``-formulas (``needs_y``) that a mu-formula in X brings with it, and the
+    mu-formulas a formula in Y implies (``implied_by``)."""
 
     needs_x: dict[int, frozenset[int]]
     needs_y: dict[int, frozenset[int]]
     implied_by: Callable[[int], frozenset[int]]
-
-
-def _reach(x: int, edges: dict[int, set[int]]) -> frozenset[int]:
-    """The nodes reachable from ``x`` along ``edges`` (``x`` itself only through a cycle)."""
-    seen: set[int] = set()
-    todo = list(edges.get(x, ()))
-    while todo:
-        y = todo.pop()
-        if y not in seen:
-            seen.add(y)
-            todo.extend(edges.get(y, ()))
-    return frozenset(seen)
 
 
 class _TrialExhausted(TranslationLimitError):
@@ -1068,7 +1052,8 @@ class _TrialExhausted(TranslationLimitError):
 
 
 class _Builder:
-    def __init__(self, sym: _Symbolic, state_limit: int, mode: str = "master") -> None:
+    def __init__(self, sym: _Symbolic, state_limit: int, mode: str = "master",
+                 max_guesses: int | None = None) -> None:
         self.mode = mode
         self.sym = sym
         self.core = sym.core
@@ -1087,9 +1072,10 @@ class _Builder:
         self._inside: dict[int, frozenset[int]] = {}
         self._guesses = 0
         #: the guesses of one state's searches (:data:`MAX_JUMP_GUESSES` by default)
-        self.max_guesses = MAX_JUMP_GUESSES
-        self._guess_limit = MAX_JUMP_GUESSES
+        self.max_guesses = MAX_JUMP_GUESSES if max_guesses is None else max_guesses
+        self._guess_limit = self.max_guesses
         self._links = _Links({}, {}, lambda y: frozenset())
+        self._scopes: dict[Any, dict[int, bool]] = {}
         self._keys_of: dict[Any, Any] = {}
         #: whether any jump was computed (only jumps differ between the constructions)
         self.jumped = False
@@ -1158,8 +1144,8 @@ class _Builder:
         r = self._jump_cache.get(u)
         if r is None:
             self._guesses = 0  # the guess budget is per state
-            top = self.max_guesses
-            self._guess_limit = top if limit is None else min(limit, top)
+            self._guess_limit = (self.max_guesses if limit is None
+                                 else min(limit, self.max_guesses))
             try:
                 r = self._bp_jumps(u) if self.mode == "breakpoint" else self._jumps(u)
             finally:
@@ -1224,23 +1210,11 @@ class _Builder:
         Theorem's guess for a word holds from every late enough position on, so jumps from
         transient states are never needed (the expensive guesses of ``(G F p0) U G (...)``
         are at its transient initial state)."""
-        initial = sorted(self.initial_component)
-        if not initial:
-            return
-        index = {q: k for k, q in enumerate(initial)}
-        rows, cols = [], []
-        for q in initial:
-            for _, t in self.edges[q]:
-                if t in index:
-                    rows.append(index[q])
-                    cols.append(index[t])
-        graph = sp.csr_array((np.ones(len(rows)), (rows, cols)), shape=(len(initial),) * 2)
-        _, comp = connected_components(graph, directed=True, connection="strong")
-        sizes = np.bincount(comp, minlength=len(initial))
-        loops = {index[q] for q in initial if any(t == q for _, t in self.edges[q])}
-        for k, q in enumerate(initial):
-            if sizes[comp[k]] < 2 and k not in loops:
-                continue
+        inside = self.initial_component
+        succ = {q: [t for _, t in self.edges[q] if t in inside] for q in inside}
+        recurrent = {q for comp in strongly_connected_components(succ)
+                     if _is_cyclic(comp, succ) for q in comp}
+        for q in sorted(recurrent):
             for jkey in self._jumps_of(self.keys[q][1]):
                 t, new = self._id(jkey, initial=False)
                 if t not in self.eps[q]:
@@ -1517,8 +1491,8 @@ class _Builder:
             needs_y[x] = {a for a in often if core.kind(a) == "G"}
             for g in needs_y[x]:
                 needs_x[x] |= implied_by(g)
-        closed = {x: _reach(x, needs_x) for x in mus}
-        return _Links(closed, {x: frozenset().union(*(needs_y[z] for z in closed[x] | {x}))
+        closed = {x: frozenset(reachable(needs_x, [x])) for x in mus}  # x itself included
+        return _Links(closed, {x: frozenset().union(*(needs_y[z] for z in closed[x]))
                                for x in mus}, implied_by)
 
     def _guessable(self, u: Any, context: Any = None) -> tuple[list[int], dict[int, set[int]]]:
@@ -1531,8 +1505,28 @@ class _Builder:
         comes back forever, so it must be guessed although no nu-operator holds it.
         """
         core = self.core
-        under_nu: dict[int, bool] = {}
-        todo = [(j, False) for j in self.sym.temporal_support(u if context is None else context)]
+        under_nu = self._scopes_of(u if context is None else context)
+        candidates = under_nu if context is None else set(under_nu) & self.sym.closure(u)
+        mus: list[int] = []
+        inside: dict[int, set[int]] = {}
+        for i in sorted(candidates):
+            if core.kind(i) not in _MU:
+                continue
+            nus = {j for j in core.subformulas([i]) if core.kind(j) in _NU}
+            if under_nu[i] or nus:
+                mus.append(i)
+                inside[i] = nus
+        return mus, inside
+
+    def _scopes_of(self, u: Any) -> dict[int, bool]:
+        """The subformulas of state ``u``, each with whether it lies in the scope of a
+        nu-operator (memoised: the factors of a state all ask for the state's)."""
+        under_nu = self._scopes.get(u)
+        if under_nu is not None:
+            return under_nu
+        core = self.core
+        under_nu = self._scopes[u] = {}
+        todo = [(j, False) for j in self.sym.temporal_support(u)]
         while todo:
             i, flag = todo.pop()
             if under_nu.get(i, False) or (i in under_nu and not flag):
@@ -1549,17 +1543,7 @@ class _Builder:
                 todo.extend([(rep, True), (once, flag)])
             else:  # and, or, U, M; constants and literals have no operands
                 todo.extend((a, flag) for a in core.children(i))
-        mus: list[int] = []
-        inside: dict[int, set[int]] = {}
-        own = None if context is None else self.sym.closure(u)
-        for i in sorted(under_nu):
-            if core.kind(i) not in _MU or (own is not None and i not in own):
-                continue
-            nus = {j for j in core.subformulas([i]) if core.kind(j) in _NU}
-            if under_nu[i] or nus:
-                mus.append(i)
-                inside[i] = nus
-        return mus, inside
+        return under_nu
 
     def _guess_x(
         self, u: Any, mus: list[int], inside: dict[int, set[int]], k: int, xs: frozenset[int],
@@ -1832,9 +1816,7 @@ def _translate_one(
         # all of them coincide after normalisation: refused before composing (one BDD
         # operation that builds 2^n nodes cannot be interrupted).
         sym.successor_cap = SUCCESSOR_CAP_FACTOR * state_limit
-        builder = _Builder(sym, state_limit, construction)
-        if max_guesses is not None:
-            builder.max_guesses = builder._guess_limit = max_guesses
+        builder = _Builder(sym, state_limit, construction, max_guesses)
         start = builder.build(root)
     finally:
         sys.setrecursionlimit(old_limit)
