@@ -541,3 +541,15 @@ def test_malformed_drn_files_are_one_line(tmp_path, mutate, needle):
     with pytest.raises(IltlError) as e:
         read_drn(f)
     assert "\n" not in str(e.value) and str(f) in str(e.value) and needle in str(e.value)
+
+
+def test_an_unknown_reward_structure_of_a_drn_file_is_named_as_such():
+    # The guard around what Storm builds from a DRN file must not rewrap iltl's own errors.
+    from stormpy.examples import files
+
+    from toolkit.errors import ModelError
+
+    with pytest.raises(ModelError) as e:
+        read_drn(files.drn_pomdp_maze, reward="nope")
+    assert "--reward nope: no such reward structure" in str(e.value)
+    assert "cannot map" not in str(e.value)

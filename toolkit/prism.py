@@ -308,6 +308,8 @@ def load_drn(
         with _storm_output():  # Storm logs its refusals (an invalid label) as it maps
             return from_storm(built, file=file, reward=reward, discount=discount,
                               renormalize=renormalize, storage=storage, notes=_warnings(log))
+    except IltlError:
+        raise  # iltl's own one-line errors (an unknown reward structure) stand as they are
     except (IndexError, RuntimeError, ValueError, UnicodeDecodeError) as e:
         # Storm's DRN parser accepts some malformed files (a choice index past the matrix,
         # an "init" label it then refuses to look up): what it built cannot be mapped.

@@ -124,6 +124,16 @@ def write_drn(model: Any, path: str | os.PathLike[str], *, initial: int = 0,
     atomic_write_text(Path(path), to_drn(model, initial=initial, frontier=frontier))
 
 
+def _stormpy() -> Any:
+    """The ``stormpy`` module, or a one-line :class:`StormError` saying how to get it."""
+    try:
+        import stormpy
+    except ImportError:
+        raise StormError("stormpy is not installed (pip install stormpy; Linux wheels only)"
+                         ) from None
+    return stormpy
+
+
 def storm_available() -> bool:
     """Whether ``stormpy`` can be imported."""
     try:
@@ -138,11 +148,7 @@ def storm_buchi(model: Any, *, exact: bool = True, frontier: str = "reject") -> 
 
     Raises :class:`StormError` when stormpy is not installed.
     """
-    try:
-        import stormpy
-    except ImportError:
-        raise StormError("stormpy is not installed (pip install stormpy; Linux wheels only)"
-                         ) from None
+    stormpy = _stormpy()
     mdp = _as_mdp(model, frontier)
     chain = mdp.n_choices == mdp.n_states
     with tempfile.TemporaryDirectory(prefix="iltl-storm-") as tmp:
@@ -188,11 +194,7 @@ def storm_check_drn(path: str | os.PathLike[str], formula: str = 'P=? [ G F "acc
     exact environment; otherwise in its sound floating-point environment (precision
     ``1e-12``). Raises :class:`StormError` when stormpy is missing or Storm fails.
     """
-    try:
-        import stormpy
-    except ImportError:
-        raise StormError("stormpy is not installed (pip install stormpy; Linux wheels only)"
-                         ) from None
+    stormpy = _stormpy()
     try:
         built, env = _build_drn(stormpy, path, exact)
         initial = list(built.initial_states)
