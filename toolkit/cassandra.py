@@ -322,8 +322,9 @@ class _Parser:
         i = ids.get(t)
         if i is not None:
             return i
-        if _INT.fullmatch(t) and len(t) < 19 and int(t) < len(names):
-            return int(t)
+        i = _small_index(t, len(names))
+        if i is not None:
+            return i
         shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
         raise self.error(f"expected a {kind} name or index (one of {shown})", self.pos - 1)
 
@@ -616,9 +617,18 @@ class _RawModel:
         )
 
 
-def _member(token: str, n_s: int) -> int:
-    if _INT.fullmatch(token) and len(token) < 19 and int(token) < n_s:
+def _small_index(token: str, n: int) -> int | None:
+    """``token`` as an index below ``n``, or None (a digit string too long for any index is
+    not turned into a number: int() refuses beyond 4,300 digits)."""
+    if _INT.fullmatch(token) and len(token) < 19 and int(token) < n:
         return int(token)
+    return None
+
+
+def _member(token: str, n_s: int) -> int:
+    i = _small_index(token, n_s)
+    if i is not None:
+        return i
     raise ModelError(f"#@region names unknown state {token!r}")
 
 

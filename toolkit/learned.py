@@ -1000,6 +1000,29 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         raise PolicyError(f"load_policy needs a Product or a POMDP, got "
                           f"{type(product_or_model).__name__}")
     _check_meta(meta, prod, str(p))
+    npz, arrays = _policy_arrays(p, meta, prod.model.n_states)
+    settings = _policy_settings(p, meta)
+    try:
+        return LearnedPolicy(
+            prod, arrays["alphas"], arrays["alpha_q"], arrays["alpha_action"],
+            arrays["alpha_label"], arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"],
+            arrays["node_qp"], arrays["node_attractor"], **settings,
+        )
+    except PolicyError as e:
+        raise PolicyError(f"{npz}: {e}") from None
+
+
+#: The default of a required field (:func:`_policy_settings`).
+_REQUIRED = object()
+
+_ARRAYS = ("alphas", "alpha_q", "alpha_action", "alpha_label", "node_beliefs", "node_q",
+           "node_qr", "node_qp", "node_attractor")
+
+
+def _policy_arrays(p: Path, meta: dict[str, Any], n_states: int
+                   ) -> tuple[Path, dict[str, np.ndarray]]:
+    """The npz a policy file names (beside it, read without unpickling) and its arrays,
+    checked for presence, numeric types and the shapes that depend on the model."""
     name = meta.get("arrays", p.with_suffix(".npz").name)
     # A file beside the policy only: a path in a policy file must not reach elsewhere.
     if not isinstance(name, str) or not name or Path(name).name != name or name in (".", ".."):
@@ -1015,18 +1038,21 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         # flags zipfile does not support (encryption, compression method, version)
         reason = " ".join(str(e).split()) or type(e).__name__
         raise PolicyError(f"{npz}: cannot read the policy's arrays: {reason}") from None
-    need = ("alphas", "alpha_q", "alpha_action", "alpha_label", "node_beliefs", "node_q",
-            "node_qr", "node_qp", "node_attractor")
-    missing = [k for k in need if k not in arrays]
+    missing = [k for k in _ARRAYS if k not in arrays]
     if missing:
         raise PolicyError(f"{npz}: missing arrays {', '.join(missing)}")
-    for k in need:
+    for k in _ARRAYS:
         if arrays[k].dtype.kind not in "biuf":
             raise PolicyError(f"{npz}: array {k} has dtype {arrays[k].dtype}, not numbers")
-    S = prod.model.n_states
     for k in ("alphas", "node_beliefs"):
-        if arrays[k].ndim != 2 or arrays[k].shape[1] != S:
-            raise PolicyError(f"{npz}: array {k} has shape {arrays[k].shape}, expected (n, {S})")
+        if arrays[k].ndim != 2 or arrays[k].shape[1] != n_states:
+            raise PolicyError(f"{npz}: array {k} has shape {arrays[k].shape}, expected "
+                              f"(n, {n_states})")
+    return npz, arrays
+
+
+def _policy_settings(p: Path, meta: dict[str, Any]) -> dict[str, Any]:
+    """The policy's settings from its JSON fields, each converted, missing or bad ones named."""
 
     def setting(key: str, convert: Any, default: Any = _REQUIRED) -> Any:
         if key not in meta:
@@ -1038,24 +1064,14 @@ def load_policy(path: str | Path, product_or_model: Product | POMDP) -> LearnedP
         except (TypeError, ValueError, OverflowError):
             raise PolicyError(f"{p}: field {key!r} has a bad value {_short(meta[key])}") from None
 
-    settings = dict(
+    return dict(
         qp=setting("qp", str), tau=setting("tau", float), patience=setting("patience", int),
         unconstrained=setting("unconstrained", bool), tie=setting("tie", float, 0.0),
         loss_budget=setting("loss_budget", float, None),
         merge_decimals=setting("merge_decimals", int, KEY_DECIMALS),
         lookahead=setting("lookahead", bool, False), info=setting("info", dict, {}),
     )
-    try:
-        return LearnedPolicy(
-            prod, arrays["alphas"], arrays["alpha_q"], arrays["alpha_action"],
-            arrays["alpha_label"], arrays["node_beliefs"], arrays["node_q"], arrays["node_qr"],
-            arrays["node_qp"], arrays["node_attractor"], **settings,
-        )
-    except PolicyError as e:
-        raise PolicyError(f"{npz}: {e}") from None
 
-
-_REQUIRED = object()
 
 
 __all__ = [
